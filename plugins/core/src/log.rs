@@ -1,0 +1,255 @@
+//! Flight logs as decoders deliver them: metadata plus named channels, each a time vector in
+//! seconds and a value vector with a unit.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// One named signal: strictly increasing times (s) and values of the same length.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Channel {
+    /// Canonical name, e.g. `IMU[0]/GyrX` or `vehicle_angular_velocity[0]/xyz[0]`.
+    pub name: String,
+    /// Unit where the log says, e.g. `rad/s`.
+    pub unit: Option<String>,
+    /// Sample times in seconds from the log's origin.
+    pub time: Vec<f64>,
+    /// Sample values.
+    pub values: Vec<f64>,
+}
+
+impl Channel {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.time.len()
+    }
+
+    /// True when the channel has no samples.
+    pub fn is_empty(&self) -> bool {
+        self.time.is_empty()
+    }
+
+    /// Median sample period (s), `None` with fewer than two samples.
+    pub fn median_period(&self) -> Option<f64> {
+        median_period(&self.time)
+    }
+
+    /// Mean rate in Hz over the channel's span, `None` with fewer than two samples.
+    pub fn rate_hz(&self) -> Option<f64> {
+        let n = self.time.len();
+        if n < 2 {
+            return None;
+        }
+        let span = self.time[n - 1] - self.time[0];
+        (span > 0.0).then(|| (n - 1) as f64 / span)
+    }
+}
+
+/// Median of successive differences of `t`.
+pub fn median_period(t: &[f64]) -> Option<f64> {
+    if t.len() < 2 {
+        return None;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+/// A stretch of the log spent in one flight mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModeSegment {
+    /// Mode name (or number as text when the log gives only a number).
+    pub mode: String,
+    /// Start (s).
+    pub start: f64,
+    /// End (s); the log's end for the last segment.
+    pub end: f64,
+}
+
+/// A text message logged during flight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogMessage {
+    /// Time (s).
+    pub time: f64,
+    /// Severity or level as the log states it, where it does.
+    pub level: Option<String>,
+    /// The text.
+    pub text: String,
+}
+
+/// What a log says about itself.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Metadata {
+    /// Vehicle identity where the log has one (PX4 `sys_uuid`, ArduPilot board id, ...).
+    pub vehicle: Option<String>,
+    /// Wall-clock start as the log records it (ISO 8601 or microseconds since the epoch).
+    pub start_time: Option<String>,
+    /// Free-form key/value information (system name, hardware, software version, ...).
+    pub info: BTreeMap<String, String>,
+    /// Vehicle parameters (PX4 params, ArduPilot PARM).
+    pub parameters: BTreeMap<String, f64>,
+    /// Flight-mode segments in time order.
+    pub modes: Vec<ModeSegment>,
+    /// Logged text messages.
+    pub messages: Vec<LogMessage>,
+}
+
+/// A decoded log: metadata, channels and the warnings the decoder raised.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FlightLog {
+    /// Decoder id that produced it (`csv`, `ulog`, ...).
+    pub format: String,
+    /// What the log says about itself.
+    pub metadata: Metadata,
+    /// The channels, in the order the decoder met them.
+    pub channels: Vec<Channel>,
+    /// Problems that did not stop decoding (truncated tail, dropouts, skipped messages).
+    pub warnings: Vec<String>,
+}
+
+impl FlightLog {
+    /// Looks a channel up by canonical name; `topic/field` also finds instance 0
+    /// (`topic[0]/field`), as DESIGN.md promises.
+    pub fn channel(&self, name: &str) -> Option<&Channel> {
+        if let Some(c) = self.channels.iter().find(|c| c.name == name) {
+            return Some(c);
+        }
+        let (head, tail) = name.split_once('/')?;
+        if head.ends_with(']') {
+            return None;
+        }
+        let with_instance = format!("{head}[0]/{tail}");
+        self.channels.iter().find(|c| c.name == with_instance)
+    }
+
+    /// Like [`FlightLog::channel`] but an error with a close-name hint when absent.
+    pub fn require(&self, name: &str) -> Result<&Channel> {
+        self.channel(name).ok_or_else(|| Error::UnknownChannel {
+            name: name.to_string(),
+            hint: self.hint_for(name),
+        })
+    }
+
+    fn hint_for(&self, name: &str) -> String {
+        let lower = name.to_ascii_lowercase();
+        let best = self
+            .channels
+            .iter()
+            .map(|c| {
+                let full = c.name.to_ascii_lowercase();
+                let short = full.replacen("[0]/", "/", 1);
+                let d = edit_distance(&lower, &full).min(edit_distance(&lower, &short));
+                (d, &c.name)
+            })
+            .min_by_key(|(d, _)| *d);
+        match best {
+            Some((d, n)) if d <= (name.len() / 3).max(2) => format!("; did you mean `{n}`?"),
+            _ if self.channels.is_empty() => "; the log has no channels".to_string(),
+            _ => {
+                let list: Vec<&str> = self
+                    .channels
+                    .iter()
+                    .take(8)
+                    .map(|c| c.name.as_str())
+                    .collect();
+                let more = if self.channels.len() > 8 { ", ..." } else { "" };
+                format!(
+                    "; the log has {}{more} (`sysid channels FILE` lists them all)",
+                    list.join(", ")
+                )
+            }
+        }
+    }
+
+    /// Time span (first, last) over all channels, `None` for a log without samples.
+    pub fn span(&self) -> Option<(f64, f64)> {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for c in &self.channels {
+            if let (Some(a), Some(b)) = (c.time.first(), c.time.last()) {
+                lo = lo.min(*a);
+                hi = hi.max(*b);
+            }
+        }
+        (lo <= hi).then_some((lo, hi))
+    }
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut cur = vec![0; b.len() + 1];
+    for (i, ca) in a.chars().enumerate() {
+        cur[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != *cb);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[b.len()]
+}
+
+/// Options a decoder may use; each decoder ignores what does not apply to its format.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DecodeOptions {
+    /// Column to use as time (CSV); default `t`, `time` or `timestamp`.
+    pub time_column: Option<String>,
+    /// Column names for a headerless file (CSV, DaISy `.dat`).
+    pub columns: Option<Vec<String>>,
+    /// Sample time (s) for a file without a time column.
+    pub sample_time: Option<f64>,
+}
+
+/// A decoder plugin: turns the bytes of one log format into a [`FlightLog`].
+pub trait Decoder: Send + Sync {
+    /// Stable id, e.g. `csv`, `ulog`.
+    fn id(&self) -> &'static str;
+    /// One line for listings.
+    fn summary(&self) -> &'static str;
+    /// True when the first bytes of a file (up to 4 KiB) look like this format.
+    fn sniff(&self, head: &[u8]) -> bool;
+    /// Decodes a whole log. Must never panic and never allocate from an unchecked length.
+    fn decode(&self, reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog>;
+}
+
+/// Picks the decoder whose `sniff` accepts `head`, first match in registry order.
+pub fn detect<'a>(decoders: &'a [Box<dyn Decoder>], head: &[u8]) -> Option<&'a dyn Decoder> {
+    decoders
+        .iter()
+        .find(|d| d.sniff(head))
+        .map(|d| d.as_ref())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn log() -> FlightLog {
+        FlightLog {
+            channels: vec![Channel {
+                name: "IMU[0]/GyrX".into(),
+                unit: None,
+                time: vec![0.0, 1.0],
+                values: vec![0.0, 1.0],
+            }],
+            ..FlightLog::default()
+        }
+    }
+
+    #[test]
+    fn topic_without_instance_finds_instance_zero() {
+        assert!(log().channel("IMU/GyrX").is_some());
+        assert!(log().channel("IMU[1]/GyrX").is_none());
+    }
+
+    #[test]
+    fn unknown_channel_suggests_the_closest_name() {
+        let err = log().require("IMU/GyrY").unwrap_err().to_string();
+        assert!(err.contains("did you mean `IMU[0]/GyrX`"), "{err}");
+    }
+}
