@@ -1,1 +1,155 @@
-//! placeholder
+//! `sysid-plugins`: the explicit registries of decoders and estimators, and the pipeline that
+//! takes a log file to a fit report.
+//!
+//! A registry is a plain list built in one function: no link-time magic, so the CLI, the
+//! server and the tests see exactly the same set. Adding a plugin means adding one line here.
+//!
+//! This crate is not a plugin itself and holds no numerical code.
+
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::Path;
+
+use sysid_core::{
+    Dataset, DatasetSpec, DecodeOptions, Decoder, Error, Estimator, FitContext, FitReport,
+    FlightLog, RawParams, Result,
+};
+
+/// Every decoder, binary formats first: CSV accepts almost any text, so it is tried last.
+pub fn decoders() -> Vec<Box<dyn Decoder>> {
+    vec![sysid_format_csv::decoder()]
+}
+
+/// Every estimator.
+pub fn estimators() -> Vec<Box<dyn Estimator>> {
+    let mut all = Vec::new();
+    all.extend(sysid_polynomial::estimators());
+    all.extend(sysid_lse::estimators());
+    all
+}
+
+/// How many bytes decoders see to recognise their format.
+pub const SNIFF_BYTES: usize = 4096;
+
+/// Decodes `bytes` with the decoder named `format`, or the first whose `sniff` accepts them.
+pub fn decode_bytes(bytes: &[u8], format: Option<&str>, options: &DecodeOptions) -> Result<FlightLog> {
+    let decoders = decoders();
+    let head = &bytes[..bytes.len().min(SNIFF_BYTES)];
+    let decoder = pick(&decoders, head, format)?;
+    decoder.decode(&mut &bytes[..], options)
+}
+
+/// Opens and decodes a log file, detecting its format by content unless `format` names one.
+pub fn decode_file(path: &Path, format: Option<&str>, options: &DecodeOptions) -> Result<FlightLog> {
+    let open = || {
+        File::open(path).map_err(|e| {
+            Error::arg(
+                "FILE",
+                format!("cannot open `{}`: {e}", path.display()),
+            )
+        })
+    };
+    let meta = std::fs::metadata(path)
+        .map_err(|e| Error::arg("FILE", format!("cannot open `{}`: {e}", path.display())))?;
+    if meta.is_dir() {
+        return Err(Error::arg(
+            "FILE",
+            format!("`{}` is a directory; give a log file", path.display()),
+        ));
+    }
+    let mut head = Vec::with_capacity(SNIFF_BYTES);
+    open()?.take(SNIFF_BYTES as u64).read_to_end(&mut head)?;
+    if head.is_empty() {
+        return Err(Error::decode(
+            "log",
+            Some(0),
+            format!("`{}` is empty", path.display()),
+        ));
+    }
+    let decoders = decoders();
+    let decoder = pick(&decoders, &head, format)?;
+    let mut reader = BufReader::with_capacity(1 << 16, open()?);
+    decoder.decode(&mut reader, options)
+}
+
+fn pick<'a>(
+    decoders: &'a [Box<dyn Decoder>],
+    head: &[u8],
+    format: Option<&str>,
+) -> Result<&'a dyn Decoder> {
+    match format {
+        Some(id) => decoders
+            .iter()
+            .find(|d| d.id() == id)
+            .map(|d| d.as_ref())
+            .ok_or_else(|| {
+                let known: Vec<&str> = decoders.iter().map(|d| d.id()).collect();
+                Error::arg(
+                    "--format",
+                    format!("unknown format `{id}`; known: {}", known.join(", ")),
+                )
+            }),
+        None => sysid_core::log::detect(decoders, head).ok_or_else(|| {
+            let known: Vec<&str> = decoders.iter().map(|d| d.id()).collect();
+            Error::decode(
+                "log",
+                Some(0),
+                format!(
+                    "the file is in no format sysid reads (tried {}); check the file or name one with --format",
+                    known.join(", ")
+                ),
+            )
+        }),
+    }
+}
+
+/// Everything a fit needs besides the log.
+#[derive(Debug, Clone)]
+pub struct FitRequest {
+    /// Estimator id.
+    pub method: String,
+    /// Raw parameters.
+    pub params: RawParams,
+    /// Channels, grid and estimation window.
+    pub spec: DatasetSpec,
+    /// Optional validation window `(start, end)`.
+    pub validation: Option<(Option<f64>, Option<f64>)>,
+}
+
+/// Checks a request against a log without fitting: estimator, parameters, channels, windows.
+/// Returns the estimation and validation datasets.
+pub fn prepare(log: &FlightLog, req: &FitRequest) -> Result<(Dataset, Option<Dataset>)> {
+    let registry = estimators();
+    let est = sysid_core::estimator::find(&registry, &req.method)?;
+    if req.spec.inputs.is_empty() {
+        return Err(Error::arg("--input", "give at least one input channel"));
+    }
+    est.check_params(&req.params, req.spec.inputs.len())?;
+    let data = Dataset::from_log(log, &req.spec)?;
+    let val = match req.validation {
+        Some((s, e)) => {
+            let mut vspec = req.spec.with_window(s, e);
+            // Validation runs on the estimation grid.
+            vspec.sample_time = Some(data.sample_time);
+            Some(
+                Dataset::from_log(log, &vspec).map_err(|err| match err {
+                    Error::InvalidArgument { reason, .. } => {
+                        Error::arg("--validate-start/--validate-end", reason)
+                    }
+                    other => other,
+                })?,
+            )
+        }
+        None => None,
+    };
+    Ok((data, val))
+}
+
+/// Fits `req` on `log` and assembles the report (metrics on both windows).
+pub fn fit(log: &FlightLog, req: &FitRequest, ctx: &FitContext) -> Result<FitReport> {
+    let (data, val) = prepare(log, req)?;
+    let registry = estimators();
+    let est = sysid_core::estimator::find(&registry, &req.method)?;
+    let fitted = est.fit(&data, &req.params, ctx)?;
+    FitReport::assemble(fitted, &data, val.as_ref())
+}

@@ -1,0 +1,243 @@
+//! `sysid`: identify drone dynamics from flight logs.
+//!
+//! Local commands (`channels`, `fit`, `estimators`) need no server. Remote commands arrive
+//! with the server issue.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use sysid_core::{DatasetSpec, DecodeOptions, Detrend, FitContext, Interp, RawParams, Window};
+use sysid_plugins::FitRequest;
+
+#[derive(Parser)]
+#[command(
+    name = "sysid",
+    version,
+    about = "System identification for drone fleets: flight logs in, dynamic models out"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List a log's channels with counts, rates, units and the log's metadata.
+    Channels(ChannelsArgs),
+    /// Fit a model to a log locally (no server).
+    Fit(FitArgs),
+    /// List the estimators and their parameters.
+    Estimators {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Args)]
+struct FileArgs {
+    /// The log file (format detected from its content).
+    file: PathBuf,
+    /// Decoder to use instead of detection (csv, ...).
+    #[arg(long)]
+    format: Option<String>,
+    /// CSV: the column holding time in seconds (default t, time or timestamp).
+    #[arg(long)]
+    time_column: Option<String>,
+    /// CSV without a header: column names, comma separated (e.g. u,y).
+    #[arg(long, value_delimiter = ',')]
+    columns: Option<Vec<String>>,
+}
+
+#[derive(Args)]
+struct ChannelsArgs {
+    #[command(flatten)]
+    file: FileArgs,
+    /// Sample time (s) of a file without a time column.
+    #[arg(long)]
+    ts: Option<f64>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum DetrendArg {
+    None,
+    Mean,
+    Linear,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum InterpArg {
+    Linear,
+    Zoh,
+}
+
+impl From<InterpArg> for Interp {
+    fn from(v: InterpArg) -> Self {
+        match v {
+            InterpArg::Linear => Interp::Linear,
+            InterpArg::Zoh => Interp::Zoh,
+        }
+    }
+}
+
+#[derive(Args)]
+struct FitArgs {
+    #[command(flatten)]
+    file: FileArgs,
+    /// Estimator id: arx, armax, lse (see `sysid estimators`).
+    #[arg(long)]
+    method: String,
+    /// Input channel or expression such as `0.25*RCOU/Ch2 - 0.25*RCOU/Ch1` (repeat for several).
+    #[arg(long = "input", required = true)]
+    inputs: Vec<String>,
+    /// Output channel or expression.
+    #[arg(long)]
+    output: String,
+    /// Estimator parameter KEY=VALUE (repeatable), e.g. --param na=2.
+    #[arg(long = "param")]
+    params: Vec<String>,
+    /// Estimation window start (s).
+    #[arg(long, allow_negative_numbers = true)]
+    start: Option<f64>,
+    /// Estimation window end (s).
+    #[arg(long, allow_negative_numbers = true)]
+    end: Option<f64>,
+    /// Validation window start (s).
+    #[arg(long, allow_negative_numbers = true)]
+    validate_start: Option<f64>,
+    /// Validation window end (s).
+    #[arg(long, allow_negative_numbers = true)]
+    validate_end: Option<f64>,
+    /// Grid period (s); default the output channel's median period. Also the sample time of a
+    /// file without a time column.
+    #[arg(long)]
+    ts: Option<f64>,
+    /// Trend removed before fitting.
+    #[arg(long, value_enum, default_value = "none")]
+    detrend: DetrendArg,
+    /// How inputs are carried onto the grid.
+    #[arg(long, value_enum, default_value = "zoh")]
+    input_interp: InterpArg,
+    /// How the output is carried onto the grid.
+    #[arg(long, value_enum, default_value = "linear")]
+    output_interp: InterpArg,
+    /// Seed for estimators with random starts.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn decode_options(f: &FileArgs, ts: Option<f64>) -> DecodeOptions {
+    DecodeOptions {
+        time_column: f.time_column.clone(),
+        columns: f.columns.clone(),
+        sample_time: ts,
+    }
+}
+
+fn load(f: &FileArgs, ts: Option<f64>) -> Result<sysid_core::FlightLog> {
+    if let Some(ts) = ts {
+        if !(ts.is_finite() && ts > 0.0) {
+            anyhow::bail!("--ts: sample time must be a positive number of seconds, got {ts}");
+        }
+    }
+    Ok(sysid_plugins::decode_file(
+        &f.file,
+        f.format.as_deref(),
+        &decode_options(f, ts),
+    )?)
+}
+
+fn print_json(v: &impl serde::Serialize) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(v).context("serialising output")?);
+    Ok(())
+}
+
+fn channels(args: &ChannelsArgs) -> Result<()> {
+    let log = load(&args.file, args.ts)?;
+    if args.json {
+        print_json(&sysid_client::render::channels_json(&log))
+    } else {
+        print!("{}", sysid_client::render::channels_table(&log));
+        Ok(())
+    }
+}
+
+fn fit(args: &FitArgs) -> Result<()> {
+    let log = load(&args.file, args.ts)?;
+    let params = RawParams::parse_pairs(&args.params)?;
+    let mut spec = DatasetSpec::new(args.inputs.clone(), args.output.clone());
+    spec.window = Window {
+        start: args.start,
+        end: args.end,
+    };
+    spec.sample_time = args.ts;
+    spec.detrend = match args.detrend {
+        DetrendArg::None => Detrend::None,
+        DetrendArg::Mean => Detrend::Mean,
+        DetrendArg::Linear => Detrend::Linear,
+    };
+    spec.input_interp = args.input_interp.into();
+    spec.output_interp = args.output_interp.into();
+    let validation = (args.validate_start.is_some() || args.validate_end.is_some())
+        .then_some((args.validate_start, args.validate_end));
+    let req = FitRequest {
+        method: args.method.clone(),
+        params,
+        spec,
+        validation,
+    };
+    let ctx = FitContext {
+        seed: args.seed,
+        ..FitContext::default()
+    };
+    let report = sysid_plugins::fit(&log, &req, &ctx)?;
+    if args.json {
+        print_json(&report)
+    } else {
+        print!("{}", sysid_client::render::fit_table(&report));
+        Ok(())
+    }
+}
+
+fn estimators(json: bool) -> Result<()> {
+    let infos: Vec<_> = sysid_plugins::estimators().iter().map(|e| e.info()).collect();
+    if json {
+        return print_json(&infos);
+    }
+    for info in infos {
+        println!("{} (version {}): {}", info.id, info.version, info.summary);
+        for p in info.params {
+            println!(
+                "  {:<14} default {:<10} {}",
+                p.name,
+                p.default.as_deref().unwrap_or("-"),
+                p.doc
+            );
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Channels(a) => channels(a),
+        Command::Fit(a) => fit(a),
+        Command::Estimators { json } => estimators(*json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,247 @@
+//! End-to-end tests of the `sysid` binary: real processes, real files, JSON read back.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn sysid(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sysid"))
+        .args(args)
+        .output()
+        .expect("the sysid binary runs")
+}
+
+fn dryer() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures/daisy/dryer.dat").to_string()
+}
+
+fn ok_json(args: &[&str]) -> Value {
+    let out = sysid(args);
+    assert!(
+        out.status.success(),
+        "sysid {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
+}
+
+/// Runs a command that must fail and returns its one-line error.
+fn err_line(args: &[&str]) -> String {
+    let out = sysid(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "sysid {args:?} succeeded");
+    assert!(!stderr.contains("panicked"), "panic: {stderr}");
+    assert!(out.stdout.is_empty(), "stdout on failure: {}", String::from_utf8_lossy(&out.stdout));
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one error line, got: {stderr}");
+    assert!(lines[0].starts_with("error: "), "{stderr}");
+    lines[0].to_string()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+#[test]
+fn arx_on_the_dryer_matches_numpy_to_1e9_relative() {
+    // Reference: dryer.dat written as t,u,y (t = 0.08 k) and
+    //   oracle.py dryer.csv --method arx --na 2 --nb 2 --nk 1 --ts 0.08 --backends numpy_ls
+    // (numpy 2.3.5 lstsq on rows k = 2..999).
+    const A: [f64; 2] = [-1.6889547224140753, 0.7384833964537961];
+    const B: [f64; 2] = [0.0038009203341851476, 0.044176239522055176];
+    const STD_A: [f64; 2] = [0.01583840251558701, 0.015378952507521903];
+    const LOSS_V: f64 = 0.009043730221306077;
+    let d = dryer();
+    let r = ok_json(&[
+        "fit", &d, "--columns", "u,y", "--ts", "0.08", "--method", "arx", "--input", "u",
+        "--output", "y", "--param", "na=2", "--param", "nb=2", "--param", "nk=1", "--json",
+    ]);
+    let a = r["model"]["a"].as_array().unwrap();
+    let b = r["model"]["b"][0].as_array().unwrap();
+    assert_eq!(a[0].as_f64().unwrap(), 1.0);
+    for i in 0..2 {
+        assert!(rel(a[i + 1].as_f64().unwrap(), A[i]) < 1e-9, "a{}: {}", i + 1, a[i + 1]);
+        // b is padded with the delay's leading zero: b = [0, b1, b2].
+        assert!(rel(b[i + 1].as_f64().unwrap(), B[i]) < 1e-9, "b: {b:?}");
+    }
+    assert_eq!(b[0].as_f64().unwrap(), 0.0);
+    assert_eq!(r["model"]["kind"], "polynomial");
+    assert_eq!(r["model"]["nk"][0], 1);
+    let params = r["parameters"].as_array().unwrap();
+    let a1 = params.iter().find(|p| p["name"] == "a1").unwrap();
+    assert!(rel(a1["std"].as_f64().unwrap(), STD_A[0]) < 1e-6, "{a1}");
+    assert!(params.iter().any(|p| p["name"] == "b2"), "{params:?}");
+    let est = &r["metrics"]["estimation"];
+    assert!(rel(est["mse"].as_f64().unwrap(), LOSS_V) < 1e-9, "{est}");
+    assert_eq!(est["samples"], 998);
+    assert!(est["fit_percent"].as_f64().unwrap() > 80.0, "{est}");
+    assert!(r["metrics"]["validation"].is_null());
+    assert_eq!(r["estimator"], "arx");
+    assert_eq!(r["estimator_version"], 1);
+    assert_eq!(r["data"]["samples"], 1000);
+    assert_eq!(r["data"]["sample_time"], 0.08);
+    assert_eq!(r["data"]["inputs"][0], "u");
+    assert_eq!(r["data"]["output"], "y");
+    assert_eq!(r["residuals"]["max_lag"], 25);
+    assert!(r["residuals"]["autocorr_ok"].is_boolean());
+    let poles = r["diagnostics"]["poles"].as_array().unwrap();
+    assert_eq!(poles.len(), 2);
+    assert!(poles[0]["re"].as_f64().unwrap() > 0.84 && poles[0]["re"].as_f64().unwrap() < 0.85);
+}
+
+#[test]
+fn validation_window_gets_its_own_metrics() {
+    let d = dryer();
+    let r = ok_json(&[
+        "fit", &d, "--columns", "u,y", "--ts", "0.08", "--method", "arx", "--input", "u",
+        "--output", "y", "--start", "0", "--end", "40", "--validate-start", "40",
+        "--validate-end", "79.92", "--json",
+    ]);
+    let est = &r["metrics"]["estimation"];
+    let val = &r["metrics"]["validation"];
+    assert_eq!(r["data"]["samples"], 501);
+    assert_eq!(val["samples"].as_u64().unwrap() + 2, 500);
+    assert!(val["fit_percent"].as_f64().unwrap() > 50.0, "{val}");
+    assert!(val["fit_percent_sim"].as_f64().unwrap() < val["fit_percent"].as_f64().unwrap());
+    assert_ne!(est["sse"], val["sse"]);
+}
+
+#[test]
+fn a_csv_with_a_header_and_time_column_fits_and_prints_a_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = sysid_core::signal::Rng::new(5);
+    let u = rng.prbs(600, 1.0, 2);
+    let e = rng.white(600, 0.01);
+    let mut y = vec![0.0; 600];
+    let mut text = String::from("time,u,y\n");
+    for k in 0..600 {
+        if k >= 2 {
+            y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + 0.5 * u[k - 1] + e[k];
+        }
+        text.push_str(&format!("{},{},{}\n", k as f64 * 0.01, u[k], y[k]));
+    }
+    let f = write(dir.path(), "sim.csv", &text);
+    let out = sysid(&[
+        "fit", f.to_str().unwrap(), "--method", "arx", "--input", "u", "--output", "y",
+        "--param", "nb=1",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("parameter") && stdout.contains("a1") && stdout.contains("residual whiteness"), "{stdout}");
+    let r = ok_json(&[
+        "fit", f.to_str().unwrap(), "--method", "arx", "--input", "u", "--output", "y",
+        "--param", "nb=1", "--json",
+    ]);
+    let a = r["model"]["a"].as_array().unwrap();
+    assert!((a[1].as_f64().unwrap() + 1.5).abs() < 0.01 && (a[2].as_f64().unwrap() - 0.7).abs() < 0.01, "{a:?}");
+    assert!((r["data"]["sample_time"].as_f64().unwrap() - 0.01).abs() < 1e-12);
+}
+
+#[test]
+fn channels_json_lists_columns_with_counts_and_rates() {
+    let d = dryer();
+    let r = ok_json(&["channels", &d, "--columns", "u,y", "--ts", "0.08", "--json"]);
+    assert_eq!(r["format"], "csv");
+    let ch = r["channels"].as_array().unwrap();
+    assert_eq!(ch.len(), 2);
+    assert_eq!(ch[0]["name"], "u");
+    assert_eq!(ch[0]["samples"], 1000);
+    assert!((ch[0]["rate_hz"].as_f64().unwrap() - 12.5).abs() < 1e-9);
+    assert_eq!(ch[1]["end"].as_f64().unwrap(), 999.0 * 0.08);
+    assert!(r["metadata"].is_object() && r["warnings"].is_array());
+}
+
+#[test]
+fn estimators_lists_every_registered_method() {
+    let r = ok_json(&["estimators", "--json"]);
+    let ids: Vec<&str> = r.as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
+    for id in ["arx", "armax", "lse"] {
+        assert!(ids.contains(&id), "{ids:?}");
+    }
+}
+
+#[test]
+fn bad_files_give_one_clear_sentence() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |f: &PathBuf| f.to_str().unwrap().to_string();
+    let fit = |file: &str, extra: &[&str]| {
+        let mut a = vec!["fit", file, "--method", "arx", "--input", "u", "--output", "y"];
+        a.extend_from_slice(extra);
+        err_line(&a)
+    };
+    let empty = p(&write(dir.path(), "empty.csv", ""));
+    assert!(fit(&empty, &[]).contains("empty"), "{}", fit(&empty, &[]));
+    let header = p(&write(dir.path(), "header.csv", "t,u,y\n"));
+    let e = fit(&header, &[]);
+    assert!(e.contains("no data"), "{e}");
+    let text = p(&write(dir.path(), "text.csv", "t,u,y\n0,1,2\n0.1,abc,3\n"));
+    let e = fit(&text, &[]);
+    assert!(e.contains("abc") && e.contains('3'), "{e}");
+    let mut nan = String::from("t,u,y\n");
+    for k in 0..50 {
+        let y = if k == 20 { "NaN".to_string() } else { format!("{}", k % 3) };
+        nan.push_str(&format!("{},{},{y}\n", k as f64 * 0.1, k % 2));
+    }
+    let nanf = p(&write(dir.path(), "nan.csv", &nan));
+    let e = fit(&nanf, &[]);
+    assert!(e.contains("non-finite") && e.contains("`y`") && e.contains("2.0"), "{e}");
+    let inf = nan.replace("NaN", "inf");
+    let inff = p(&write(dir.path(), "inf.csv", &inf));
+    assert!(fit(&inff, &[]).contains("non-finite"));
+    let missing = dir.path().join("nope.csv");
+    assert!(fit(&p(&missing), &[]).contains("cannot open"));
+    assert!(fit(dir.path().to_str().unwrap(), &[]).contains("directory"));
+}
+
+fn good_csv(dir: &Path) -> String {
+    let mut rng = sysid_core::signal::Rng::new(9);
+    let u = rng.prbs(400, 1.0, 1);
+    let mut y = vec![0.0; 400];
+    let mut text = String::from("t,u,y,c\n");
+    for k in 0..400 {
+        if k >= 1 {
+            y[k] = 0.8 * y[k - 1] + u[k - 1] + 0.01 * rng.normal();
+        }
+        text.push_str(&format!("{},{},{},1.0\n", k as f64 * 0.05, u[k], y[k]));
+    }
+    write(dir, "good.csv", &text).to_str().unwrap().to_string()
+}
+
+#[test]
+fn bad_requests_give_one_clear_sentence_naming_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = good_csv(dir.path());
+    let fit = |extra: &[&str]| {
+        let mut a = vec!["fit", f.as_str(), "--method", "arx"];
+        a.extend_from_slice(extra);
+        err_line(&a)
+    };
+    let e = fit(&["--input", "w", "--output", "y"]);
+    assert!(e.contains("unknown channel `w`"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--start", "10", "--end", "50"]);
+    assert!(e.contains("outside the data"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--start", "0", "--end", "0.2", "--param", "na=5"]);
+    assert!(e.contains("samples"), "{e}");
+    let e = fit(&["--input", "c", "--output", "y"]);
+    assert!(e.contains("does not excite"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--param", "na=-1"]);
+    assert!(e.contains("na"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--param", "na=100000"]);
+    assert!(e.contains("na"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--param", "nx=2"]);
+    assert!(e.contains("unknown parameter `nx`"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--param", "na"]);
+    assert!(e.contains("KEY=VALUE"), "{e}");
+    let e = err_line(&["fit", f.as_str(), "--method", "nope", "--input", "u", "--output", "y"]);
+    assert!(e.contains("unknown estimator `nope`") && e.contains("arx"), "{e}");
+    let e = fit(&["--input", "u", "--output", "y", "--ts", "-1"]);
+    assert!(e.contains("--ts"), "{e}");
+}
