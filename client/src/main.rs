@@ -156,7 +156,10 @@ fn load(f: &FileArgs, ts: Option<f64>) -> Result<sysid_core::FlightLog> {
 }
 
 fn print_json(v: &impl serde::Serialize) -> Result<()> {
-    println!("{}", serde_json::to_string_pretty(v).context("serialising output")?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(v).context("serialising output")?
+    );
     Ok(())
 }
 
@@ -208,7 +211,10 @@ fn fit(args: &FitArgs) -> Result<()> {
 }
 
 fn estimators(json: bool) -> Result<()> {
-    let infos: Vec<_> = sysid_plugins::estimators().iter().map(|e| e.info()).collect();
+    let infos: Vec<_> = sysid_plugins::estimators()
+        .iter()
+        .map(|e| e.info())
+        .collect();
     if json {
         return print_json(&infos);
     }

@@ -84,8 +84,14 @@ pub fn channels_table(log: &FlightLog) -> String {
             c.len(),
             c.rate_hz().map(|r| format!("{r:.2}")).unwrap_or("-".into()),
             c.unit.as_deref().unwrap_or("-"),
-            c.time.first().map(|t| format!("{t:.3}")).unwrap_or("-".into()),
-            c.time.last().map(|t| format!("{t:.3}")).unwrap_or("-".into()),
+            c.time
+                .first()
+                .map(|t| format!("{t:.3}"))
+                .unwrap_or("-".into()),
+            c.time
+                .last()
+                .map(|t| format!("{t:.3}"))
+                .unwrap_or("-".into()),
         );
     }
     s
@@ -110,8 +116,16 @@ pub fn fit_table(r: &FitReport) -> String {
     );
     match &r.model {
         Model::Polynomial(p) => {
-            let _ = writeln!(s, "model: polynomial A(q) y = B(q) u + C(q) e, nk = {:?}", p.nk);
-            let _ = writeln!(s, "  A = {:?}", p.a.iter().map(|v| num(*v)).collect::<Vec<_>>());
+            let _ = writeln!(
+                s,
+                "model: polynomial A(q) y = B(q) u + C(q) e, nk = {:?}",
+                p.nk
+            );
+            let _ = writeln!(
+                s,
+                "  A = {:?}",
+                p.a.iter().map(|v| num(*v)).collect::<Vec<_>>()
+            );
             for (i, b) in p.b.iter().enumerate() {
                 let _ = writeln!(
                     s,
@@ -121,15 +135,27 @@ pub fn fit_table(r: &FitReport) -> String {
                 );
             }
             if p.c.len() > 1 {
-                let _ = writeln!(s, "  C = {:?}", p.c.iter().map(|v| num(*v)).collect::<Vec<_>>());
+                let _ = writeln!(
+                    s,
+                    "  C = {:?}",
+                    p.c.iter().map(|v| num(*v)).collect::<Vec<_>>()
+                );
             }
         }
         Model::TransferFunction(tf) => {
             let _ = writeln!(s, "model: transfer function, delay {} s", num(tf.delay));
             for n in &tf.num {
-                let _ = writeln!(s, "  num = {:?}", n.iter().map(|v| num(*v)).collect::<Vec<_>>());
+                let _ = writeln!(
+                    s,
+                    "  num = {:?}",
+                    n.iter().map(|v| num(*v)).collect::<Vec<_>>()
+                );
             }
-            let _ = writeln!(s, "  den = {:?}", tf.den.iter().map(|v| num(*v)).collect::<Vec<_>>());
+            let _ = writeln!(
+                s,
+                "  den = {:?}",
+                tf.den.iter().map(|v| num(*v)).collect::<Vec<_>>()
+            );
         }
         Model::Physical(p) => {
             let _ = writeln!(s, "model: {} template, {}", p.template, p.equation);
@@ -148,7 +174,11 @@ pub fn fit_table(r: &FitReport) -> String {
             p.std.map(num).unwrap_or("-".into())
         );
     }
-    let _ = writeln!(s, "\n{:<16} {:>14} {:>14}", "metric", "estimation", "validation");
+    let _ = writeln!(
+        s,
+        "\n{:<16} {:>14} {:>14}",
+        "metric", "estimation", "validation"
+    );
     let est = &r.metrics.estimation;
     let val = r.metrics.validation.as_ref();
     let row = |s: &mut String, name: &str, e: Option<f64>, v: Option<f64>| {
@@ -160,8 +190,18 @@ pub fn fit_table(r: &FitReport) -> String {
             v.map(num).unwrap_or("-".into())
         );
     };
-    row(&mut s, "fit % (pred)", Some(est.fit_percent), val.map(|v| v.fit_percent));
-    row(&mut s, "fit % (sim)", est.fit_percent_sim, val.and_then(|v| v.fit_percent_sim));
+    row(
+        &mut s,
+        "fit % (pred)",
+        Some(est.fit_percent),
+        val.map(|v| v.fit_percent),
+    );
+    row(
+        &mut s,
+        "fit % (sim)",
+        est.fit_percent_sim,
+        val.and_then(|v| v.fit_percent_sim),
+    );
     row(&mut s, "r2 (J_MCC)", Some(est.r2), val.map(|v| v.r2));
     row(&mut s, "sse", Some(est.sse), val.map(|v| v.sse));
     row(&mut s, "mse", Some(est.mse), val.map(|v| v.mse));
@@ -175,19 +215,31 @@ pub fn fit_table(r: &FitReport) -> String {
     }
     let diag = &r.diagnostics;
     if !diag.poles.is_empty() {
-        let _ = writeln!(s, "\n{:<28} {:>10} {:>12} {:>10}", "pole", "|p|", "wn (rad/s)", "zeta");
+        let _ = writeln!(
+            s,
+            "\n{:<28} {:>10} {:>12} {:>10}",
+            "pole", "|p|", "wn (rad/s)", "zeta"
+        );
         for p in &diag.poles {
             let _ = writeln!(
                 s,
                 "{:<28} {:>10} {:>12} {:>10}",
-                format!("{} {} {}j", num(p.re), if p.im < 0.0 { "-" } else { "+" }, num(p.im.abs())),
+                format!(
+                    "{} {} {}j",
+                    num(p.re),
+                    if p.im < 0.0 { "-" } else { "+" },
+                    num(p.im.abs())
+                ),
                 num(p.abs()),
                 p.wn.map(num).unwrap_or("-".into()),
                 p.zeta.map(num).unwrap_or("-".into())
             );
         }
         if diag.unstable {
-            let _ = writeln!(s, "the model is UNSTABLE (a pole outside the stability region)");
+            let _ = writeln!(
+                s,
+                "the model is UNSTABLE (a pole outside the stability region)"
+            );
         }
     }
     if let Some(res) = &r.residuals {

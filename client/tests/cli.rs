@@ -14,7 +14,11 @@ fn sysid(args: &[&str]) -> Output {
 }
 
 fn dryer() -> String {
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures/daisy/dryer.dat").to_string()
+    concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/fixtures/daisy/dryer.dat"
+    )
+    .to_string()
 }
 
 fn ok_json(args: &[&str]) -> Value {
@@ -33,7 +37,11 @@ fn err_line(args: &[&str]) -> String {
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(!out.status.success(), "sysid {args:?} succeeded");
     assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    assert!(out.stdout.is_empty(), "stdout on failure: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.stdout.is_empty(),
+        "stdout on failure: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected one error line, got: {stderr}");
     assert!(lines[0].starts_with("error: "), "{stderr}");
@@ -61,14 +69,36 @@ fn arx_on_the_dryer_matches_numpy_to_1e9_relative() {
     const LOSS_V: f64 = 0.009043730221306077;
     let d = dryer();
     let r = ok_json(&[
-        "fit", &d, "--columns", "u,y", "--ts", "0.08", "--method", "arx", "--input", "u",
-        "--output", "y", "--param", "na=2", "--param", "nb=2", "--param", "nk=1", "--json",
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--param",
+        "na=2",
+        "--param",
+        "nb=2",
+        "--param",
+        "nk=1",
+        "--json",
     ]);
     let a = r["model"]["a"].as_array().unwrap();
     let b = r["model"]["b"][0].as_array().unwrap();
     assert_eq!(a[0].as_f64().unwrap(), 1.0);
     for i in 0..2 {
-        assert!(rel(a[i + 1].as_f64().unwrap(), A[i]) < 1e-9, "a{}: {}", i + 1, a[i + 1]);
+        assert!(
+            rel(a[i + 1].as_f64().unwrap(), A[i]) < 1e-9,
+            "a{}: {}",
+            i + 1,
+            a[i + 1]
+        );
         // b is padded with the delay's leading zero: b = [0, b1, b2].
         assert!(rel(b[i + 1].as_f64().unwrap(), B[i]) < 1e-9, "b: {b:?}");
     }
@@ -101,9 +131,27 @@ fn arx_on_the_dryer_matches_numpy_to_1e9_relative() {
 fn validation_window_gets_its_own_metrics() {
     let d = dryer();
     let r = ok_json(&[
-        "fit", &d, "--columns", "u,y", "--ts", "0.08", "--method", "arx", "--input", "u",
-        "--output", "y", "--start", "0", "--end", "40", "--validate-start", "40",
-        "--validate-end", "79.92", "--json",
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--start",
+        "0",
+        "--end",
+        "40",
+        "--validate-start",
+        "40",
+        "--validate-end",
+        "79.92",
+        "--json",
     ]);
     let est = &r["metrics"]["estimation"];
     let val = &r["metrics"]["validation"];
@@ -130,18 +178,47 @@ fn a_csv_with_a_header_and_time_column_fits_and_prints_a_table() {
     }
     let f = write(dir.path(), "sim.csv", &text);
     let out = sysid(&[
-        "fit", f.to_str().unwrap(), "--method", "arx", "--input", "u", "--output", "y",
-        "--param", "nb=1",
+        "fit",
+        f.to_str().unwrap(),
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--param",
+        "nb=1",
     ]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("parameter") && stdout.contains("a1") && stdout.contains("residual whiteness"), "{stdout}");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("parameter")
+            && stdout.contains("a1")
+            && stdout.contains("residual whiteness"),
+        "{stdout}"
+    );
     let r = ok_json(&[
-        "fit", f.to_str().unwrap(), "--method", "arx", "--input", "u", "--output", "y",
-        "--param", "nb=1", "--json",
+        "fit",
+        f.to_str().unwrap(),
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--param",
+        "nb=1",
+        "--json",
     ]);
     let a = r["model"]["a"].as_array().unwrap();
-    assert!((a[1].as_f64().unwrap() + 1.5).abs() < 0.01 && (a[2].as_f64().unwrap() - 0.7).abs() < 0.01, "{a:?}");
+    assert!(
+        (a[1].as_f64().unwrap() + 1.5).abs() < 0.01 && (a[2].as_f64().unwrap() - 0.7).abs() < 0.01,
+        "{a:?}"
+    );
     assert!((r["data"]["sample_time"].as_f64().unwrap() - 0.01).abs() < 1e-12);
 }
 
@@ -162,7 +239,12 @@ fn channels_json_lists_columns_with_counts_and_rates() {
 #[test]
 fn estimators_lists_every_registered_method() {
     let r = ok_json(&["estimators", "--json"]);
-    let ids: Vec<&str> = r.as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
+    let ids: Vec<&str> = r
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["id"].as_str().unwrap())
+        .collect();
     for id in ["arx", "armax", "lse"] {
         assert!(ids.contains(&id), "{ids:?}");
     }
@@ -173,7 +255,9 @@ fn bad_files_give_one_clear_sentence() {
     let dir = tempfile::tempdir().unwrap();
     let p = |f: &PathBuf| f.to_str().unwrap().to_string();
     let fit = |file: &str, extra: &[&str]| {
-        let mut a = vec!["fit", file, "--method", "arx", "--input", "u", "--output", "y"];
+        let mut a = vec![
+            "fit", file, "--method", "arx", "--input", "u", "--output", "y",
+        ];
         a.extend_from_slice(extra);
         err_line(&a)
     };
@@ -187,12 +271,19 @@ fn bad_files_give_one_clear_sentence() {
     assert!(e.contains("abc") && e.contains('3'), "{e}");
     let mut nan = String::from("t,u,y\n");
     for k in 0..50 {
-        let y = if k == 20 { "NaN".to_string() } else { format!("{}", k % 3) };
+        let y = if k == 20 {
+            "NaN".to_string()
+        } else {
+            format!("{}", k % 3)
+        };
         nan.push_str(&format!("{},{},{y}\n", k as f64 * 0.1, k % 2));
     }
     let nanf = p(&write(dir.path(), "nan.csv", &nan));
     let e = fit(&nanf, &[]);
-    assert!(e.contains("non-finite") && e.contains("`y`") && e.contains("2.0"), "{e}");
+    assert!(
+        e.contains("non-finite") && e.contains("`y`") && e.contains("2.0"),
+        "{e}"
+    );
     let inf = nan.replace("NaN", "inf");
     let inff = p(&write(dir.path(), "inf.csv", &inf));
     assert!(fit(&inff, &[]).contains("non-finite"));
@@ -226,9 +317,13 @@ fn bad_requests_give_one_clear_sentence_naming_what_is_wrong() {
     };
     let e = fit(&["--input", "w", "--output", "y"]);
     assert!(e.contains("unknown channel `w`"), "{e}");
-    let e = fit(&["--input", "u", "--output", "y", "--start", "10", "--end", "50"]);
+    let e = fit(&[
+        "--input", "u", "--output", "y", "--start", "10", "--end", "50",
+    ]);
     assert!(e.contains("outside the data"), "{e}");
-    let e = fit(&["--input", "u", "--output", "y", "--start", "0", "--end", "0.2", "--param", "na=5"]);
+    let e = fit(&[
+        "--input", "u", "--output", "y", "--start", "0", "--end", "0.2", "--param", "na=5",
+    ]);
     assert!(e.contains("samples"), "{e}");
     let e = fit(&["--input", "c", "--output", "y"]);
     assert!(e.contains("does not excite"), "{e}");
@@ -240,8 +335,20 @@ fn bad_requests_give_one_clear_sentence_naming_what_is_wrong() {
     assert!(e.contains("unknown parameter `nx`"), "{e}");
     let e = fit(&["--input", "u", "--output", "y", "--param", "na"]);
     assert!(e.contains("KEY=VALUE"), "{e}");
-    let e = err_line(&["fit", f.as_str(), "--method", "nope", "--input", "u", "--output", "y"]);
-    assert!(e.contains("unknown estimator `nope`") && e.contains("arx"), "{e}");
+    let e = err_line(&[
+        "fit",
+        f.as_str(),
+        "--method",
+        "nope",
+        "--input",
+        "u",
+        "--output",
+        "y",
+    ]);
+    assert!(
+        e.contains("unknown estimator `nope`") && e.contains("arx"),
+        "{e}"
+    );
     let e = fit(&["--input", "u", "--output", "y", "--ts", "-1"]);
     assert!(e.contains("--ts"), "{e}");
 }

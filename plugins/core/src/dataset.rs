@@ -270,7 +270,7 @@ impl Dataset {
                 ))
             })?,
         };
-        if !(ts > 0.0) {
+        if ts.is_nan() || ts <= 0.0 {
             return Err(Error::data(format!(
                 "output channel `{}` has repeated time stamps; give the sample time with --ts",
                 first_out.name
@@ -360,7 +360,10 @@ impl Dataset {
 
 fn check_window(start: f64, end: f64, lo: f64, hi: f64, tol: f64) -> Result<()> {
     if !start.is_finite() || !end.is_finite() {
-        return Err(Error::arg("--start/--end", "window ends must be finite numbers"));
+        return Err(Error::arg(
+            "--start/--end",
+            "window ends must be finite numbers",
+        ));
     }
     if start >= end {
         return Err(Error::arg(
@@ -371,9 +374,7 @@ fn check_window(start: f64, end: f64, lo: f64, hi: f64, tol: f64) -> Result<()> 
     if start < lo - tol || end > hi + tol {
         return Err(Error::arg(
             "--start/--end",
-            format!(
-                "the window {start}..{end} s is outside the data, which covers {lo}..{hi} s"
-            ),
+            format!("the window {start}..{end} s is outside the data, which covers {lo}..{hi} s"),
         ));
     }
     Ok(())
@@ -407,7 +408,7 @@ fn check_gaps(c: &Channel, start: f64, end: f64, ts: f64, max_periods: f64) -> R
                 c.name, w[0]
             )));
         }
-        if !(gap > 0.0) {
+        if gap.is_nan() || gap <= 0.0 {
             return Err(Error::data(format!(
                 "channel `{}` has time stamps that do not increase at t = {:.6} s",
                 c.name, w[0]
@@ -504,8 +505,8 @@ mod tests {
 
     #[test]
     fn uniform_channels_are_copied_without_interpolation() {
-        let ds = Dataset::from_log(&log(), &DatasetSpec::new(vec!["b".into()], "y".into()))
-            .unwrap();
+        let ds =
+            Dataset::from_log(&log(), &DatasetSpec::new(vec!["b".into()], "y".into())).unwrap();
         assert_eq!(ds.len(), 100);
         assert!((ds.sample_time - 0.1).abs() < 1e-12);
         assert!((ds.output[37] - 2.0 * 3.7).abs() < 1e-12);
@@ -521,7 +522,8 @@ mod tests {
 
     #[test]
     fn window_outside_the_data_is_refused_with_both_ranges() {
-        let spec = DatasetSpec::new(vec!["b".into()], "y".into()).with_window(Some(5.0), Some(50.0));
+        let spec =
+            DatasetSpec::new(vec!["b".into()], "y".into()).with_window(Some(5.0), Some(50.0));
         let err = Dataset::from_log(&log(), &spec).unwrap_err().to_string();
         assert!(err.contains("outside the data"), "{err}");
     }
@@ -530,18 +532,27 @@ mod tests {
     fn gap_is_reported_with_its_start_and_length() {
         let mut l = log();
         let t: Vec<f64> = (0..100)
-            .map(|k| if k < 50 { k as f64 * 0.1 } else { 3.0 + k as f64 * 0.1 })
+            .map(|k| {
+                if k < 50 {
+                    k as f64 * 0.1
+                } else {
+                    3.0 + k as f64 * 0.1
+                }
+            })
             .collect();
         l.channels[0] = ch("y", t, vec![0.0; 100]);
         let spec = DatasetSpec::new(vec!["b".into()], "y".into()).with_window(Some(0.0), Some(9.0));
         let err = Dataset::from_log(&l, &spec).unwrap_err().to_string();
-        assert!(err.contains("gap of 3.1000 s starting at t = 4.9000"), "{err}");
+        assert!(
+            err.contains("gap of 3.1000 s starting at t = 4.9000"),
+            "{err}"
+        );
     }
 
     #[test]
     fn constant_input_is_reported_as_not_exciting() {
-        let ds = Dataset::from_log(&log(), &DatasetSpec::new(vec!["b".into()], "y".into()))
-            .unwrap();
+        let ds =
+            Dataset::from_log(&log(), &DatasetSpec::new(vec!["b".into()], "y".into())).unwrap();
         let err = ds.require_excited_inputs().unwrap_err().to_string();
         assert!(err.contains("does not excite"), "{err}");
     }

@@ -219,10 +219,7 @@ pub trait Decoder: Send + Sync {
 
 /// Picks the decoder whose `sniff` accepts `head`, first match in registry order.
 pub fn detect<'a>(decoders: &'a [Box<dyn Decoder>], head: &[u8]) -> Option<&'a dyn Decoder> {
-    decoders
-        .iter()
-        .find(|d| d.sniff(head))
-        .map(|d| d.as_ref())
+    decoders.iter().find(|d| d.sniff(head)).map(|d| d.as_ref())
 }
 
 #[cfg(test)]

@@ -71,7 +71,11 @@ pub fn compute(y: &[f64], yp: &[f64], ys: Option<&[f64]>, k0: usize, d: usize) -
     let ys = ys.map(|s| &s[k0.min(s.len())..]);
     let n = y.len();
     let nf = n as f64;
-    let ybar = if n > 0 { y.iter().sum::<f64>() / nf } else { 0.0 };
+    let ybar = if n > 0 {
+        y.iter().sum::<f64>() / nf
+    } else {
+        0.0
+    };
     let sst: f64 = y.iter().map(|v| (v - ybar).powi(2)).sum();
     let sse: f64 = y.iter().zip(yp).map(|(a, b)| (a - b).powi(2)).sum();
     let fit = |e2: f64| 100.0 * (1.0 - (e2 / sst).sqrt());
@@ -96,7 +100,11 @@ pub fn compute(y: &[f64], yp: &[f64], ys: Option<&[f64]>, k0: usize, d: usize) -
         let e_rms = (sse_s / nf).sqrt();
         m.j_rms = Some(nonfinite_to_nan(e_rms));
         let denom = rms(&mut y.iter().copied()) + rms(&mut ys.iter().copied());
-        m.tic = Some(nonfinite_to_nan(if denom > 0.0 { e_rms / denom } else { 0.0 }));
+        m.tic = Some(nonfinite_to_nan(if denom > 0.0 {
+            e_rms / denom
+        } else {
+            0.0
+        }));
     }
     m.r2 = nonfinite_to_nan(m.r2);
     m.fit_percent = nonfinite_to_nan(m.fit_percent);
@@ -195,7 +203,11 @@ pub fn residual_tests(e: &[f64], inputs: &[Vec<f64>], k0: usize, max_lag: usize)
         let mut p = 1.0;
         for m in 1..=lag {
             let re = norm(xcov(&e, &e, m));
-            let ru = if ru0 > 0.0 { xcov(&u, &u, m) / ru0 } else { 0.0 };
+            let ru = if ru0 > 0.0 {
+                xcov(&u, &u, m) / ru0
+            } else {
+                0.0
+            };
             p += 2.0 * re * ru;
         }
         let var = p.max(1e-3) / nf;

@@ -156,7 +156,10 @@ fn parse_bool(name: &str, raw: &str) -> Result<bool> {
     match raw.trim() {
         "true" | "1" | "yes" | "on" => Ok(true),
         "false" | "0" | "no" | "off" => Ok(false),
-        other => Err(Error::param(name, format!("`{other}` is not true or false"))),
+        other => Err(Error::param(
+            name,
+            format!("`{other}` is not true or false"),
+        )),
     }
 }
 
@@ -227,7 +230,9 @@ impl RawParams {
 
     /// An integer, or `None` when not given. The range is the caller's.
     pub fn int(&self, key: &str, min: i64, max: i64) -> Result<Option<i64>> {
-        self.get(key).map(|v| parse_int(key, v, min, max)).transpose()
+        self.get(key)
+            .map(|v| parse_int(key, v, min, max))
+            .transpose()
     }
 
     /// A non-negative integer as `usize`, or `None` when not given.
@@ -254,7 +259,9 @@ impl RawParams {
 
     /// A finite real in `[min, max]`, or `None` when not given.
     pub fn float(&self, key: &str, min: f64, max: f64) -> Result<Option<f64>> {
-        self.get(key).map(|v| parse_float(key, v, min, max)).transpose()
+        self.get(key)
+            .map(|v| parse_float(key, v, min, max))
+            .transpose()
     }
 
     /// A comma list of finite reals, or `None` when not given.
@@ -291,7 +298,12 @@ mod tests {
 
     fn specs() -> Vec<ParamSpec> {
         vec![
-            ParamSpec::new("na", Some("2"), ParamKind::Int { min: 0, max: 50 }, "A order"),
+            ParamSpec::new(
+                "na",
+                Some("2"),
+                ParamKind::Int { min: 0, max: 50 },
+                "A order",
+            ),
             ParamSpec::new(
                 "criterion",
                 Some("aic"),
@@ -307,7 +319,10 @@ mod tests {
     fn unknown_key_is_refused_and_the_known_keys_are_listed() {
         let p = RawParams::new().with("nx", 3);
         let err = p.check_against("arx", &specs()).unwrap_err().to_string();
-        assert!(err.contains("`nx`") && err.contains("na, criterion"), "{err}");
+        assert!(
+            err.contains("`nx`") && err.contains("na, criterion"),
+            "{err}"
+        );
     }
 
     #[test]

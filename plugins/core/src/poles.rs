@@ -34,7 +34,11 @@ pub fn roots(c: &[f64]) -> Vec<(f64, f64)> {
     }
     let ev = m.complex_eigenvalues();
     out.extend(ev.iter().map(|z| (z.re, z.im)));
-    out.sort_by(|a, b| b.0.hypot(b.1).total_cmp(&a.0.hypot(a.1)).then(a.1.total_cmp(&b.1)));
+    out.sort_by(|a, b| {
+        b.0.hypot(b.1)
+            .total_cmp(&a.0.hypot(a.1))
+            .then(a.1.total_cmp(&b.1))
+    });
     out
 }
 
@@ -99,6 +103,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::approx_constant)] // 0.6931 is the paper's a2, not ln 2
     fn published_altitude_model_has_a_pole_outside_the_unit_circle() {
         // METHODS.md 4: A = 1 - 1.696 q^-1 + 0.6931 q^-2 has a root at 1.00926.
         let p = discrete_poles(&[1.0, -1.696, 0.6931], 0.065);

@@ -104,6 +104,6 @@ mod tests {
     fn prbs_takes_only_two_values() {
         let u = Rng::new(1).prbs(1000, 2.0, 3);
         assert!(u.iter().all(|x| *x == 2.0 || *x == -2.0));
-        assert!(u.iter().any(|x| *x == 2.0) && u.iter().any(|x| *x == -2.0));
+        assert!(u.contains(&2.0) && u.contains(&-2.0));
     }
 }

@@ -104,9 +104,10 @@ struct Discrete {
 
 /// ZOH discretisation of `num(s)/den(s)` (descending powers, proper).
 fn discretise(num: &[f64], den: &[f64], ts: f64) -> Result<Discrete> {
-    let lead = den.iter().position(|v| *v != 0.0).ok_or_else(|| {
-        Error::data("transfer function has a zero denominator")
-    })?;
+    let lead = den
+        .iter()
+        .position(|v| *v != 0.0)
+        .ok_or_else(|| Error::data("transfer function has a zero denominator"))?;
     let den = &den[lead..];
     let nlead = num.iter().position(|v| *v != 0.0).unwrap_or(num.len());
     let num = &num[nlead.min(num.len())..];
@@ -178,13 +179,7 @@ fn delayed(u: &[f64], delay_samples: f64) -> Vec<f64> {
     }
     let m = delay_samples.floor() as usize;
     let frac = delay_samples - m as f64;
-    let at = |k: isize| -> f64 {
-        if k < 0 {
-            u[0]
-        } else {
-            u[k as usize]
-        }
-    };
+    let at = |k: isize| -> f64 { if k < 0 { u[0] } else { u[k as usize] } };
     (0..u.len())
         .map(|k| {
             let k = k as isize - m as isize;
@@ -253,11 +248,22 @@ pub fn simulate_continuous(
 
 /// Free-run simulation of any simulable model on `inputs`, `y` supplying initial conditions.
 /// `None` for a model kind that cannot be simulated (a bare frequency response).
-pub fn simulate(model: &Model, inputs: &[Vec<f64>], y: &[f64], ts: f64) -> Result<Option<Vec<f64>>> {
+pub fn simulate(
+    model: &Model,
+    inputs: &[Vec<f64>],
+    y: &[f64],
+    ts: f64,
+) -> Result<Option<Vec<f64>>> {
     Ok(match model {
         Model::Polynomial(p) => Some(simulate_polynomial(p, inputs, y)),
         Model::TransferFunction(tf) => Some(simulate_continuous(tf, 0.0, inputs, y, ts)?),
-        Model::Physical(ph) => Some(simulate_continuous(&ph.dynamics, ph.forcing, inputs, y, ts)?),
+        Model::Physical(ph) => Some(simulate_continuous(
+            &ph.dynamics,
+            ph.forcing,
+            inputs,
+            y,
+            ts,
+        )?),
         Model::FrequencyResponse(_) => None,
     })
 }
@@ -381,7 +387,11 @@ mod tests {
         let y: Vec<f64> = (0..n)
             .map(|k| {
                 let t = k as f64 * ts;
-                if t >= 0.25 { 1.0 - (-(t - 0.25)).exp() } else { 0.0 }
+                if t >= 0.25 {
+                    1.0 - (-(t - 0.25)).exp()
+                } else {
+                    0.0
+                }
             })
             .collect();
         let ys = simulate_continuous(&tf, 0.0, &[u], &y, ts).unwrap();

@@ -32,7 +32,11 @@ pub fn estimators() -> Vec<Box<dyn Estimator>> {
 pub const SNIFF_BYTES: usize = 4096;
 
 /// Decodes `bytes` with the decoder named `format`, or the first whose `sniff` accepts them.
-pub fn decode_bytes(bytes: &[u8], format: Option<&str>, options: &DecodeOptions) -> Result<FlightLog> {
+pub fn decode_bytes(
+    bytes: &[u8],
+    format: Option<&str>,
+    options: &DecodeOptions,
+) -> Result<FlightLog> {
     let decoders = decoders();
     let head = &bytes[..bytes.len().min(SNIFF_BYTES)];
     let decoder = pick(&decoders, head, format)?;
@@ -40,14 +44,14 @@ pub fn decode_bytes(bytes: &[u8], format: Option<&str>, options: &DecodeOptions)
 }
 
 /// Opens and decodes a log file, detecting its format by content unless `format` names one.
-pub fn decode_file(path: &Path, format: Option<&str>, options: &DecodeOptions) -> Result<FlightLog> {
+pub fn decode_file(
+    path: &Path,
+    format: Option<&str>,
+    options: &DecodeOptions,
+) -> Result<FlightLog> {
     let open = || {
-        File::open(path).map_err(|e| {
-            Error::arg(
-                "FILE",
-                format!("cannot open `{}`: {e}", path.display()),
-            )
-        })
+        File::open(path)
+            .map_err(|e| Error::arg("FILE", format!("cannot open `{}`: {e}", path.display())))
     };
     let meta = std::fs::metadata(path)
         .map_err(|e| Error::arg("FILE", format!("cannot open `{}`: {e}", path.display())))?;
@@ -131,14 +135,12 @@ pub fn prepare(log: &FlightLog, req: &FitRequest) -> Result<(Dataset, Option<Dat
             let mut vspec = req.spec.with_window(s, e);
             // Validation runs on the estimation grid.
             vspec.sample_time = Some(data.sample_time);
-            Some(
-                Dataset::from_log(log, &vspec).map_err(|err| match err {
-                    Error::InvalidArgument { reason, .. } => {
-                        Error::arg("--validate-start/--validate-end", reason)
-                    }
-                    other => other,
-                })?,
-            )
+            Some(Dataset::from_log(log, &vspec).map_err(|err| match err {
+                Error::InvalidArgument { reason, .. } => {
+                    Error::arg("--validate-start/--validate-end", reason)
+                }
+                other => other,
+            })?)
         }
         None => None,
     };
