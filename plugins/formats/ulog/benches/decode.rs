@@ -1,0 +1,44 @@
+//! Decoding throughput on the real PX4 logs, from memory.
+//!
+//! `cargo bench -p sysid-format-ulog --bench decode`. Each iteration decodes the file 25 times
+//! (sample.ulg: 25 x 4.05 MB = 101 MB), so one measurement covers more than 100 MB;
+//! criterion reports the rate in bytes per second of input.
+#![allow(clippy::unwrap_used, missing_docs)]
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+
+const REPEAT: usize = 25;
+
+fn read(name: &str) -> Vec<u8> {
+    let path = format!(
+        "{}/../../../../shared/data/logs/px4/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    std::fs::read(path).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ulog_decode");
+    group.sample_size(10);
+    for name in [
+        "sample.ulg",
+        "sample_log_small.ulg",
+        "sample_px4_events.ulg",
+    ] {
+        let bytes = read(name);
+        group.throughput(Throughput::Bytes((bytes.len() * REPEAT) as u64));
+        group.bench_function(format!("{name} x{REPEAT}"), |b| {
+            b.iter(|| {
+                for _ in 0..REPEAT {
+                    let log = sysid_format_ulog::decode_bytes(black_box(&bytes)).unwrap();
+                    black_box(log.channels.len());
+                }
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,411 @@
+//! ULog format definitions (`F` messages) and their flattening into byte layouts.
+//!
+//! A definition reads `name:type field;type field[3];nested_type field;...`. Nested types are
+//! other definitions; they flatten to `outer.inner` paths and arrays to `field[i]`, exactly as
+//! pyulog names them. Every size is checked against the largest possible data message before
+//! anything is allocated, so a hostile definition (a huge array, a recursive or deeply nested
+//! type) costs at most what one data message of that size would.
+
+use std::collections::HashMap;
+
+/// Largest record a data message can carry: 65535 payload bytes less the 2-byte message id.
+pub(crate) const MAX_RECORD: usize = u16::MAX as usize - 2;
+/// Longest type, topic or flattened field name accepted (PX4 names are well under 100).
+pub(crate) const MAX_NAME: usize = 255;
+/// Deepest nesting accepted; PX4 uses two levels, so deeper means a broken or recursive file.
+const MAX_DEPTH: usize = 16;
+
+/// A basic ULog field type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Kind {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    I64,
+    U64,
+    F32,
+    F64,
+    Bool,
+    Char,
+}
+
+impl Kind {
+    pub(crate) fn parse(s: &str) -> Option<Kind> {
+        Some(match s {
+            "int8_t" => Kind::I8,
+            "uint8_t" => Kind::U8,
+            "int16_t" => Kind::I16,
+            "uint16_t" => Kind::U16,
+            "int32_t" => Kind::I32,
+            "uint32_t" => Kind::U32,
+            "int64_t" => Kind::I64,
+            "uint64_t" => Kind::U64,
+            "float" => Kind::F32,
+            "double" => Kind::F64,
+            "bool" => Kind::Bool,
+            "char" => Kind::Char,
+            _ => return None,
+        })
+    }
+
+    pub(crate) fn size(self) -> usize {
+        match self {
+            Kind::I8 | Kind::U8 | Kind::Bool | Kind::Char => 1,
+            Kind::I16 | Kind::U16 => 2,
+            Kind::I32 | Kind::U32 | Kind::F32 => 4,
+            Kind::I64 | Kind::U64 | Kind::F64 => 8,
+        }
+    }
+
+    /// Reads one value; `b` holds at least [`Kind::size`] bytes. `bool` reads as the raw
+    /// signed byte, as pyulog does.
+    pub(crate) fn read(self, b: &[u8]) -> f64 {
+        match self {
+            Kind::I8 | Kind::Bool | Kind::Char => f64::from(b[0] as i8),
+            Kind::U8 => f64::from(b[0]),
+            Kind::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])),
+            Kind::U16 => f64::from(u16::from_le_bytes([b[0], b[1]])),
+            Kind::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            Kind::U32 => f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            Kind::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            Kind::I64 => le_u64(b) as i64 as f64,
+            Kind::U64 => le_u64(b) as f64,
+            Kind::F64 => f64::from_bits(le_u64(b)),
+        }
+    }
+}
+
+/// Little-endian u64 from the first 8 bytes of `b` (at least 8 long).
+pub(crate) fn le_u64(b: &[u8]) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[..8]);
+    u64::from_le_bytes(a)
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Ty {
+    Basic(Kind),
+    Nested(String),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct FieldDef {
+    ty: Ty,
+    /// Element count; 1 for a scalar (pyulog reads `type[0]` as a scalar too).
+    count: usize,
+    is_array: bool,
+    name: String,
+}
+
+impl FieldDef {
+    fn is_padding(&self) -> bool {
+        self.name.starts_with("_padding")
+    }
+}
+
+/// One parsed `F` message.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Format {
+    fields: Vec<FieldDef>,
+}
+
+/// Parses the payload of an `F` message into `(name, format)`.
+pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
+    let text = String::from_utf8_lossy(payload);
+    let (name, body) = text
+        .split_once(':')
+        .ok_or_else(|| "format definition without a `:` after the type name".to_string())?;
+    if name.is_empty() || name.len() > MAX_NAME {
+        return Err(format!(
+            "format definition with a type name of {} bytes (1..={MAX_NAME} allowed)",
+            name.len()
+        ));
+    }
+    // pyulog reads only the part up to a second `:`, if any.
+    let body = body.split(':').next().unwrap_or_default();
+    let mut fields = Vec::new();
+    for item in body.split(';').filter(|s| !s.is_empty()) {
+        let mut parts = item.split(' ');
+        let ty = parts.next().unwrap_or_default();
+        let fname = parts
+            .next()
+            .ok_or_else(|| format!("field `{item}` of `{name}` has no name"))?;
+        if fname.is_empty() || fname.len() > MAX_NAME {
+            return Err(format!(
+                "field `{item}` of `{name}` has a name of {} bytes (1..={MAX_NAME} allowed)",
+                fname.len()
+            ));
+        }
+        let (base, count, is_array) = match ty.split_once('[') {
+            None => (ty, 1, false),
+            Some((base, rest)) => {
+                let digits = rest
+                    .strip_suffix(']')
+                    .ok_or_else(|| format!("field `{item}` of `{name}`: unclosed `[`"))?;
+                let n: usize = digits
+                    .parse()
+                    .ok()
+                    .filter(|n| *n <= MAX_RECORD)
+                    .ok_or_else(|| {
+                        format!(
+                            "field `{item}` of `{name}`: array size `{digits}` is not a number \
+                             up to {MAX_RECORD}"
+                        )
+                    })?;
+                (base, n.max(1), n > 0)
+            }
+        };
+        if base.is_empty() {
+            return Err(format!("field `{item}` of `{name}` has no type"));
+        }
+        let ty = match Kind::parse(base) {
+            Some(k) => Ty::Basic(k),
+            None => Ty::Nested(base.to_string()),
+        };
+        fields.push(FieldDef {
+            ty,
+            count,
+            is_array,
+            name: fname.to_string(),
+        });
+    }
+    Ok((name.to_string(), Format { fields }))
+}
+
+/// One numeric field of a flattened record that becomes a channel.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct FlatField {
+    /// pyulog's flattened name, e.g. `xyz[0]` or `previous.lat`.
+    pub(crate) name: String,
+    pub(crate) kind: Kind,
+    /// Byte offset in the record (after the message id).
+    pub(crate) offset: usize,
+}
+
+/// Where things are in the records of one top-level type.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Shape {
+    /// Record size: the whole type less trailing top-level `_padding` fields, as logged.
+    pub(crate) size: usize,
+    /// Offset of the top-level `uint64_t timestamp`, if the type has one.
+    pub(crate) timestamp: Option<usize>,
+}
+
+/// All definitions seen, with memoised sizes.
+#[derive(Debug, Default)]
+pub(crate) struct Formats {
+    defs: HashMap<String, Format>,
+    sizes: HashMap<String, usize>,
+}
+
+impl Formats {
+    /// Adds or replaces a definition (pyulog keeps the last one).
+    pub(crate) fn insert(&mut self, name: String, format: Format) {
+        self.defs.insert(name, format);
+        self.sizes.clear();
+    }
+
+    /// Full size in bytes of type `name`, nested types included.
+    fn size_of(&mut self, name: &str, depth: usize) -> Result<usize, String> {
+        if let Some(s) = self.sizes.get(name) {
+            return Ok(*s);
+        }
+        if depth > MAX_DEPTH {
+            return Err(format!(
+                "type `{name}` is nested more than {MAX_DEPTH} levels deep (a recursive definition?)"
+            ));
+        }
+        let fields = match self.defs.get(name) {
+            Some(f) => f.fields.clone(),
+            None => return Err(format!("type `{name}` has no format definition")),
+        };
+        let mut total = 0usize;
+        for f in &fields {
+            let elem = match &f.ty {
+                Ty::Basic(k) => k.size(),
+                Ty::Nested(t) => self.size_of(t, depth + 1)?,
+            };
+            total = elem
+                .checked_mul(f.count)
+                .and_then(|s| s.checked_add(total))
+                .filter(|s| *s <= MAX_RECORD)
+                .ok_or_else(|| {
+                    format!(
+                        "type `{name}` is larger than the largest data message ({MAX_RECORD} bytes)"
+                    )
+                })?;
+        }
+        self.sizes.insert(name.to_string(), total);
+        Ok(total)
+    }
+
+    /// Record size and timestamp offset of top-level type `name`.
+    pub(crate) fn shape(&mut self, name: &str) -> Result<Shape, String> {
+        self.size_of(name, 0)?;
+        let fields = match self.defs.get(name) {
+            Some(f) => f.fields.clone(),
+            None => return Err(format!("type `{name}` has no format definition")),
+        };
+        let kept = fields.len() - fields.iter().rev().take_while(|f| f.is_padding()).count();
+        let mut offset = 0;
+        let mut timestamp = None;
+        for f in &fields[..kept] {
+            if f.name == "timestamp"
+                && timestamp.is_none()
+                && !f.is_array
+                && f.ty == Ty::Basic(Kind::U64)
+            {
+                timestamp = Some(offset);
+            }
+            let elem = match &f.ty {
+                Ty::Basic(k) => k.size(),
+                Ty::Nested(t) => self.size_of(t, 1)?,
+            };
+            offset += elem * f.count;
+        }
+        Ok(Shape {
+            size: offset,
+            timestamp,
+        })
+    }
+
+    /// The channel fields of top-level type `name`: numbers only (no `char`), no `_padding`
+    /// paths and no top-level `timestamp`, which is the time axis.
+    pub(crate) fn flatten(&mut self, name: &str) -> Result<Vec<FlatField>, String> {
+        self.size_of(name, 0)?;
+        let mut out = Vec::new();
+        let mut prefix = String::new();
+        self.walk(name, &mut prefix, 0, true, &mut out)?;
+        Ok(out)
+    }
+
+    fn walk(
+        &mut self,
+        name: &str,
+        prefix: &mut String,
+        mut offset: usize,
+        top: bool,
+        out: &mut Vec<FlatField>,
+    ) -> Result<usize, String> {
+        let fields = match self.defs.get(name) {
+            Some(f) => f.fields.clone(),
+            None => return Err(format!("type `{name}` has no format definition")),
+        };
+        for f in &fields {
+            let elem = match &f.ty {
+                Ty::Basic(k) => k.size(),
+                Ty::Nested(t) => self.size_of(t, 1)?,
+            };
+            let skip = f.is_padding()
+                || elem == 0
+                || f.ty == Ty::Basic(Kind::Char)
+                || (top && f.name == "timestamp" && !f.is_array);
+            if skip {
+                offset += elem * f.count;
+                continue;
+            }
+            for i in 0..f.count {
+                let keep = prefix.len();
+                prefix.push_str(&f.name);
+                if f.is_array {
+                    prefix.push('[');
+                    prefix.push_str(&i.to_string());
+                    prefix.push(']');
+                }
+                if prefix.len() > MAX_NAME {
+                    return Err(format!(
+                        "flattened field name `{prefix}` is longer than {MAX_NAME} bytes"
+                    ));
+                }
+                match &f.ty {
+                    Ty::Basic(kind) => out.push(FlatField {
+                        name: prefix.clone(),
+                        kind: *kind,
+                        offset,
+                    }),
+                    Ty::Nested(t) => {
+                        prefix.push('.');
+                        self.walk(t, prefix, offset, false, out)?;
+                    }
+                }
+                prefix.truncate(keep);
+                offset += elem;
+            }
+        }
+        Ok(offset)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn formats(defs: &[&str]) -> Formats {
+        let mut f = Formats::default();
+        for d in defs {
+            let (n, fmt) = parse_format(d.as_bytes()).unwrap();
+            f.insert(n, fmt);
+        }
+        f
+    }
+
+    #[test]
+    fn nested_types_and_arrays_flatten_to_pyulog_names() {
+        let mut f = formats(&[
+            "inner:uint64_t timestamp;float x;uint8_t[3] _padding0;",
+            "outer:uint64_t timestamp;inner[2] arr;inner one;char[4] label;int16_t[2] v;uint8_t[2] _padding0;",
+        ]);
+        let names: Vec<(String, usize)> = f
+            .flatten("outer")
+            .unwrap()
+            .into_iter()
+            .map(|x| (x.name, x.offset))
+            .collect();
+        let expect = [
+            ("arr[0].timestamp", 8),
+            ("arr[0].x", 16),
+            ("arr[1].timestamp", 23),
+            ("arr[1].x", 31),
+            ("one.timestamp", 38),
+            ("one.x", 46),
+            ("v[0]", 57),
+            ("v[1]", 59),
+        ];
+        let expect: Vec<(String, usize)> =
+            expect.iter().map(|(n, o)| (n.to_string(), *o)).collect();
+        assert_eq!(names, expect);
+        let shape = f.shape("outer").unwrap();
+        assert_eq!(shape.size, 61, "trailing top-level padding is not logged");
+        assert_eq!(shape.timestamp, Some(0));
+    }
+
+    #[test]
+    fn recursive_types_are_refused_not_followed() {
+        let mut f = formats(&["a:uint64_t timestamp;b x;", "b:a y;"]);
+        let err = f.shape("a").unwrap_err();
+        assert!(err.contains("nested more than"), "{err}");
+    }
+
+    #[test]
+    fn types_larger_than_a_message_are_refused_before_allocating() {
+        let mut f = formats(&["a:uint8_t[60000] x;", "b:a[60000] y;"]);
+        assert!(f.shape("a").is_ok());
+        let err = f.flatten("b").unwrap_err();
+        assert!(
+            err.contains("larger than the largest data message"),
+            "{err}"
+        );
+        assert!(parse_format(b"c:uint8_t[99999999999999999999] x;").is_err());
+    }
+
+    #[test]
+    fn zero_sized_nested_arrays_cost_nothing_to_walk() {
+        let mut f = formats(&["e:", "m:e[65000] x;", "t:uint64_t timestamp;m[65000] y;"]);
+        assert_eq!(f.flatten("t").unwrap(), vec![]);
+        assert_eq!(f.shape("t").unwrap().size, 8);
+    }
+}

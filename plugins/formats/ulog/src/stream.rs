@@ -1,0 +1,168 @@
+//! A forward-only byte window over `dyn Read`.
+//!
+//! ULog messages are at most 3 + 65535 bytes, so a fixed window a few times that size always
+//! holds one whole message: memory stays constant whatever the file size, and the hot loop
+//! slices messages straight out of the window instead of copying each one.
+
+use std::io::{ErrorKind, Read};
+
+/// Window size: four times the largest possible message, so refills are rare.
+const WINDOW: usize = 256 * 1024;
+
+pub(crate) struct Stream<'a> {
+    src: &'a mut dyn Read,
+    buf: Vec<u8>,
+    /// Start of the unread bytes in `buf`.
+    pos: usize,
+    /// End of the valid bytes in `buf`.
+    end: usize,
+    /// File offset of `buf[0]`.
+    base: u64,
+    eof: bool,
+}
+
+impl<'a> Stream<'a> {
+    pub(crate) fn new(src: &'a mut dyn Read) -> Self {
+        Stream {
+            src,
+            buf: vec![0; WINDOW],
+            pos: 0,
+            end: 0,
+            base: 0,
+            eof: false,
+        }
+    }
+
+    /// File offset of the next unread byte.
+    pub(crate) fn offset(&self) -> u64 {
+        self.base + self.pos as u64
+    }
+
+    /// The unread bytes currently in the window (may be fewer than the file has left).
+    pub(crate) fn available(&self) -> &[u8] {
+        &self.buf[self.pos..self.end]
+    }
+
+    /// Makes at least `n` unread bytes available (`n <= WINDOW`); returns how many are, which
+    /// is fewer than `n` only at the end of the input.
+    pub(crate) fn fill(&mut self, n: usize) -> std::io::Result<usize> {
+        debug_assert!(n <= WINDOW);
+        if self.end - self.pos >= n || self.eof {
+            return Ok(self.end - self.pos);
+        }
+        if self.pos > 0 {
+            self.buf.copy_within(self.pos..self.end, 0);
+            self.base += self.pos as u64;
+            self.end -= self.pos;
+            self.pos = 0;
+        }
+        while self.end < n {
+            match self.src.read(&mut self.buf[self.end..]) {
+                Ok(0) => {
+                    self.eof = true;
+                    break;
+                }
+                Ok(k) => self.end += k,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(self.end - self.pos)
+    }
+
+    /// Marks `n` available bytes as read.
+    pub(crate) fn consume(&mut self, n: usize) {
+        debug_assert!(self.pos + n <= self.end);
+        self.pos += n;
+    }
+
+    /// Skips forward to file offset `target` (at or after [`Stream::offset`]); returns false
+    /// when the input ends first.
+    pub(crate) fn skip_to(&mut self, target: u64) -> std::io::Result<bool> {
+        while self.offset() < target {
+            let want = usize::try_from(target - self.offset())
+                .unwrap_or(usize::MAX)
+                .min(WINDOW);
+            let have = self.fill(want)?;
+            if have == 0 {
+                return Ok(false);
+            }
+            self.consume(have.min(want));
+        }
+        Ok(true)
+    }
+
+    /// Advances to just after the next occurrence of `pattern` (at most 64 bytes long);
+    /// returns false, with everything consumed, when the input ends without one.
+    pub(crate) fn skip_past(&mut self, pattern: &[u8]) -> std::io::Result<bool> {
+        loop {
+            let have = self.fill(WINDOW)?;
+            let window = self.available();
+            if let Some(i) = window.windows(pattern.len()).position(|w| w == pattern) {
+                self.consume(i + pattern.len());
+                return Ok(true);
+            }
+            if have < WINDOW {
+                // `fill(WINDOW)` returned short, so this is the end of the input.
+                self.consume(have);
+                return Ok(false);
+            }
+            // Keep a tail that may hold the start of the pattern.
+            self.consume(have - (pattern.len() - 1));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// A reader that hands out at most 7 bytes per call, to exercise refills.
+    struct Dribble<'a>(&'a [u8]);
+    impl Read for Dribble<'_> {
+        fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+            let n = self.0.len().min(out.len()).min(7);
+            out[..n].copy_from_slice(&self.0[..n]);
+            self.0 = &self.0[n..];
+            Ok(n)
+        }
+    }
+
+    #[test]
+    fn fill_gathers_bytes_across_short_reads() {
+        let data: Vec<u8> = (0..100u8).collect();
+        let mut r = Dribble(&data);
+        let mut s = Stream::new(&mut r);
+        assert!(s.fill(50).unwrap() >= 50);
+        s.consume(40);
+        assert_eq!(s.offset(), 40);
+        assert!(s.fill(60).unwrap() >= 60);
+        assert_eq!(s.available()[0], 40);
+        assert_eq!(s.fill(100).unwrap(), 60);
+    }
+
+    #[test]
+    fn skip_past_finds_a_pattern_split_across_windows() {
+        let mut data = vec![0u8; WINDOW + 3];
+        data.extend_from_slice(b"SYNCBYTE");
+        data.push(42);
+        let mut r = &data[..];
+        let mut s = Stream::new(&mut r);
+        assert!(s.skip_past(b"SYNCBYTE").unwrap());
+        assert_eq!(s.offset(), WINDOW as u64 + 11);
+        assert_eq!(s.fill(1).unwrap(), 1);
+        assert_eq!(s.available()[0], 42);
+        assert!(!s.skip_past(b"SYNCBYTE").unwrap());
+    }
+
+    #[test]
+    fn skip_to_stops_at_the_end_of_the_input() {
+        let data = vec![1u8; 1000];
+        let mut r = &data[..];
+        let mut s = Stream::new(&mut r);
+        assert!(s.skip_to(600).unwrap());
+        assert_eq!(s.offset(), 600);
+        assert!(!s.skip_to(5000).unwrap());
+    }
+}
