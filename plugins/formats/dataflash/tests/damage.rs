@@ -281,7 +281,7 @@ fn garbage_in_the_middle_of_a_real_log_is_skipped_and_the_rest_decoded() {
     let lost = total(&full) - total(&d);
     assert!(lost > 0 && lost < 80, "{lost} records lost");
     let imu = d.log.channel("IMU/GyrX").unwrap().len();
-    assert!(imu >= 11916 - 10 && imu < 11916, "{imu}");
+    assert!((11916 - 10..11916).contains(&imu), "{imu}");
     assert_eq!(
         d.log.channel("IMU/GyrX").unwrap().time.last(),
         full.log.channel("IMU/GyrX").unwrap().time.last()
