@@ -1,8 +1,10 @@
 //! The ULog state machine: header, definitions section, data section, appended sections.
 //!
-//! Data messages are appended, as raw records, to one byte buffer per topic instance (the
-//! hot loop is a table look-up and a `memcpy`); columns are cut out of those buffers once at
-//! the end, into vectors allocated at their final size.
+//! Data messages are copied, as raw records, into chunks of their topic instance (the hot loop
+//! is a table look-up and a short `memcpy`). At the end each topic is cut into columns
+//! allocated at their final size, and its chunks are freed before the next topic, so memory
+//! peaks at the output plus the records of one topic (and the records are never more than
+//! the file).
 
 use std::collections::{HashMap, VecDeque};
 use std::io::Read;
@@ -24,14 +26,70 @@ const DEAD: u32 = u32::MAX - 1;
 /// Dropouts listed one by one in the warning; the rest are only counted.
 const DROPOUTS_LISTED: usize = 5;
 
+/// Largest chunk of raw records; chunks start small so a topic with few samples stays small.
+const CHUNK_MAX: usize = 64 * 1024;
+const CHUNK_MIN: usize = 1024;
+
+/// The raw records of one topic instance, in chunks that are never reallocated.
+#[derive(Default)]
+struct Records {
+    chunks: Vec<Vec<u8>>,
+    count: usize,
+}
+
+impl Records {
+    fn push(&mut self, rec: &[u8]) {
+        match self.chunks.last_mut() {
+            Some(c) if c.capacity() - c.len() >= rec.len() => c.extend_from_slice(rec),
+            last => {
+                let cap = last
+                    .map_or(CHUNK_MIN, |c| (c.capacity() * 2).min(CHUNK_MAX))
+                    .max(rec.len());
+                let mut c = Vec::with_capacity(cap);
+                c.extend_from_slice(rec);
+                self.chunks.push(c);
+            }
+        }
+        self.count += 1;
+    }
+
+    /// One column as f64: the `kind` value at `offset` of every record of `size` bytes.
+    fn column(&self, size: usize, offset: usize, kind: Kind) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.count);
+        macro_rules! col {
+            ($n:literal, $conv:expr) => {
+                for c in &self.chunks {
+                    out.extend(c.chunks_exact(size).map(|r| {
+                        let mut a = [0u8; $n];
+                        a.copy_from_slice(&r[offset..offset + $n]);
+                        $conv(a)
+                    }));
+                }
+            };
+        }
+        match kind {
+            Kind::I8 | Kind::Bool | Kind::Char => col!(1, |a: [u8; 1]| f64::from(a[0] as i8)),
+            Kind::U8 => col!(1, |a: [u8; 1]| f64::from(a[0])),
+            Kind::I16 => col!(2, |a| f64::from(i16::from_le_bytes(a))),
+            Kind::U16 => col!(2, |a| f64::from(u16::from_le_bytes(a))),
+            Kind::I32 => col!(4, |a| f64::from(i32::from_le_bytes(a))),
+            Kind::U32 => col!(4, |a| f64::from(u32::from_le_bytes(a))),
+            Kind::F32 => col!(4, |a| f64::from(f32::from_le_bytes(a))),
+            Kind::I64 => col!(8, |a| i64::from_le_bytes(a) as f64),
+            Kind::U64 => col!(8, |a| u64::from_le_bytes(a) as f64),
+            Kind::F64 => col!(8, f64::from_le_bytes),
+        }
+        out
+    }
+}
+
 /// One topic instance (`name[multi_id]`) and its records so far.
 struct Topic {
     name: String,
     multi_id: u8,
     shape: Shape,
     timestamp: usize,
-    data: Vec<u8>,
-    records: usize,
+    records: Records,
 }
 
 /// A kind of problem that did not stop decoding, counted so a damaged file cannot flood the
@@ -435,8 +493,7 @@ impl Parser {
             );
             return;
         }
-        t.data.extend_from_slice(rec);
-        t.records += 1;
+        t.records.push(rec);
         let ts = le_u64(&rec[t.timestamp..]);
         if ts > self.last_ts {
             self.last_ts = ts;
@@ -491,8 +548,7 @@ impl Parser {
             multi_id,
             shape,
             timestamp,
-            data: Vec::new(),
-            records: 0,
+            records: Records::default(),
         });
         self.topic_ids.insert((name, multi_id), ti);
         self.subs[id] = ti;
@@ -618,8 +674,8 @@ impl Parser {
     fn finish(mut self) -> Result<FlightLog> {
         let mut channels = Vec::new();
         let mut unordered = Vec::new();
-        for mut t in std::mem::take(&mut self.topics) {
-            if t.records == 0 {
+        for t in std::mem::take(&mut self.topics) {
+            if t.records.count == 0 {
                 continue;
             }
             let fields = match self.formats.flatten(&t.name) {
@@ -633,13 +689,11 @@ impl Parser {
                     continue;
                 }
             };
-            let data = std::mem::take(&mut t.data);
             let size = t.shape.size;
-            let ts = t.timestamp;
-            let mut time: Vec<f64> = data
-                .chunks_exact(size)
-                .map(|r| le_u64(&r[ts..]) as f64 / 1e6)
-                .collect();
+            let mut time = t.records.column(size, t.timestamp, Kind::U64);
+            for x in &mut time {
+                *x /= 1e6;
+            }
             let backwards = time.windows(2).filter(|w| w[1] <= w[0]).count();
             if backwards > 0 {
                 unordered.push(format!("{}[{}] ({backwards}x)", t.name, t.multi_id));
@@ -647,18 +701,17 @@ impl Parser {
             let prefix = format!("{}[{}]/", t.name, t.multi_id);
             if fields.is_empty() {
                 // Keep a topic with nothing but a time stamp visible, with its sample count.
-                let values = time.iter().map(|x| x * 1e6).collect();
                 channels.push(Channel {
                     name: format!("{prefix}timestamp"),
                     unit: None,
+                    values: t.records.column(size, t.timestamp, Kind::U64),
                     time,
-                    values,
                 });
                 continue;
             }
             let last = fields.len() - 1;
             for (i, f) in fields.into_iter().enumerate() {
-                let values = column(&data, size, f.offset, f.kind);
+                let values = t.records.column(size, f.offset, f.kind);
                 let time = if i == last {
                     std::mem::take(&mut time)
                 } else {
@@ -734,33 +787,6 @@ impl Parser {
             channels,
             warnings,
         })
-    }
-}
-
-/// One column of a topic's records as f64.
-fn column(data: &[u8], stride: usize, off: usize, kind: Kind) -> Vec<f64> {
-    macro_rules! col {
-        ($n:literal, $conv:expr) => {
-            data.chunks_exact(stride)
-                .map(|r| {
-                    let mut a = [0u8; $n];
-                    a.copy_from_slice(&r[off..off + $n]);
-                    $conv(a)
-                })
-                .collect()
-        };
-    }
-    match kind {
-        Kind::I8 | Kind::Bool | Kind::Char => col!(1, |a: [u8; 1]| f64::from(a[0] as i8)),
-        Kind::U8 => col!(1, |a: [u8; 1]| f64::from(a[0])),
-        Kind::I16 => col!(2, |a| f64::from(i16::from_le_bytes(a))),
-        Kind::U16 => col!(2, |a| f64::from(u16::from_le_bytes(a))),
-        Kind::I32 => col!(4, |a| f64::from(i32::from_le_bytes(a))),
-        Kind::U32 => col!(4, |a| f64::from(u32::from_le_bytes(a))),
-        Kind::F32 => col!(4, |a| f64::from(f32::from_le_bytes(a))),
-        Kind::I64 => col!(8, |a| i64::from_le_bytes(a) as f64),
-        Kind::U64 => col!(8, |a| u64::from_le_bytes(a) as f64),
-        Kind::F64 => col!(8, f64::from_le_bytes),
     }
 }
 

@@ -66,23 +66,28 @@ impl Kind {
         match self {
             Kind::I8 | Kind::Bool | Kind::Char => f64::from(b[0] as i8),
             Kind::U8 => f64::from(b[0]),
-            Kind::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])),
-            Kind::U16 => f64::from(u16::from_le_bytes([b[0], b[1]])),
-            Kind::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            Kind::U32 => f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            Kind::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            Kind::I64 => le_u64(b) as i64 as f64,
-            Kind::U64 => le_u64(b) as f64,
-            Kind::F64 => f64::from_bits(le_u64(b)),
+            Kind::I16 => f64::from(i16::from_le_bytes(arr(b))),
+            Kind::U16 => f64::from(u16::from_le_bytes(arr(b))),
+            Kind::I32 => f64::from(i32::from_le_bytes(arr(b))),
+            Kind::U32 => f64::from(u32::from_le_bytes(arr(b))),
+            Kind::F32 => f64::from(f32::from_le_bytes(arr(b))),
+            Kind::I64 => i64::from_le_bytes(arr(b)) as f64,
+            Kind::U64 => u64::from_le_bytes(arr(b)) as f64,
+            Kind::F64 => f64::from_le_bytes(arr(b)),
         }
     }
 }
 
+/// The first `N` bytes of `b` (at least `N` long) as an array, with one bounds check.
+fn arr<const N: usize>(b: &[u8]) -> [u8; N] {
+    let mut a = [0u8; N];
+    a.copy_from_slice(&b[..N]);
+    a
+}
+
 /// Little-endian u64 from the first 8 bytes of `b` (at least 8 long).
 pub(crate) fn le_u64(b: &[u8]) -> u64 {
-    let mut a = [0u8; 8];
-    a.copy_from_slice(&b[..8]);
-    u64::from_le_bytes(a)
+    u64::from_le_bytes(arr(b))
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -148,11 +153,11 @@ pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
                 let n: usize = digits
                     .parse()
                     .ok()
-                    .filter(|n| *n <= MAX_RECORD)
+                    .filter(|n| *n <= usize::from(u16::MAX))
                     .ok_or_else(|| {
                         format!(
                             "field `{item}` of `{name}`: array size `{digits}` is not a number \
-                             up to {MAX_RECORD}"
+                             up to 65535"
                         )
                     })?;
                 (base, n.max(1), n > 0)
