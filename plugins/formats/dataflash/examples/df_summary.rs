@@ -2,6 +2,7 @@
 //!
 //! `cargo run --release -p sysid-format-dataflash --example df_summary -- FILE [REPEAT]`
 //! With REPEAT > 1 the file is concatenated REPEAT times in memory and decoded as one stream.
+//! With LOOPS (third argument) the decode is repeated LOOPS times and the mean time reported.
 
 use std::time::Instant;
 
@@ -13,9 +14,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let repeat: usize = args.get(2).map_or(Ok(1), |s| s.parse())?;
     let one = std::fs::read(path)?;
     let data = one.repeat(repeat);
+    let loops: usize = args.get(3).map_or(Ok(1), |s| s.parse())?;
     let t0 = Instant::now();
-    let decoded = DataflashDecoder::new().decode_log(&mut data.as_slice())?;
-    let dt = t0.elapsed().as_secs_f64();
+    let mut decoded = DataflashDecoder::new().decode_log(&mut data.as_slice())?;
+    for _ in 1..loops {
+        decoded = DataflashDecoder::new().decode_log(&mut data.as_slice())?;
+    }
+    let dt = t0.elapsed().as_secs_f64() / loops.max(1) as f64;
     let log = &decoded.log;
     let samples: usize = log.channels.iter().map(|c| c.len()).sum();
     println!(
@@ -27,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         samples,
         log.span()
     );
-    if repeat == 1 {
+    if repeat == 1 && loops == 1 {
         for c in log.channels.iter().take(400) {
             println!(
                 "  {} [{}] n={}",

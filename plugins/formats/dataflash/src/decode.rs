@@ -18,6 +18,8 @@ use crate::{DataflashOptions, DecodedLog, ID, MessageType};
 const MAX_INSTANCES: usize = 1024;
 /// Damaged regions reported one by one; later ones are summed up in one warning.
 const MAX_SKIP_WARNINGS: usize = 16;
+/// Records collected per group before they move into the channels (see [`Group`]).
+const BATCH: usize = 256;
 
 /// A numeric column feeding one channel per instance.
 #[derive(Debug, Clone)]
@@ -46,6 +48,7 @@ impl At {
         }
     }
 
+    #[inline(always)]
     fn num(self, rec: &[u8]) -> f64 {
         read(rec, self.offset, self.kind)
     }
@@ -91,10 +94,64 @@ enum Special {
     },
 }
 
-/// One instance of a message type: its label and one channel per op.
-#[derive(Debug)]
+/// One instance of a message type: one channel per op, the times of its records, and the values
+/// not yet moved into the channels.
+///
+/// The channels of a group share one time vector while the group is active; each gets its copy
+/// when the group is released (plan dropped, or the end of the log). Values are collected row by
+/// row and moved into the channels every [`BATCH`] records: one sequential write stream per group
+/// instead of two scattered ones per channel, which is what bounds the decoder's speed.
+#[derive(Debug, Default)]
 struct Group {
     chans: Vec<u32>,
+    times: Vec<f64>,
+    rows: Vec<f64>,
+    /// Records in `rows`.
+    pending: usize,
+}
+
+impl Group {
+    fn new(chans: Vec<u32>) -> Group {
+        Group {
+            chans,
+            ..Group::default()
+        }
+    }
+
+    /// Moves the collected values into the channels.
+    fn flush(&mut self, chans: &mut [ChanBuf]) {
+        let width = self.chans.len();
+        if self.pending == 0 || width == 0 {
+            return;
+        }
+        for (j, &c) in self.chans.iter().enumerate() {
+            if let Some(ch) = chans.get_mut(c as usize) {
+                // `chunks_exact` has an exact length, so `extend` reserves once and writes
+                // without a capacity check per value.
+                ch.values
+                    .extend(self.rows.chunks_exact(width).map(|row| row[j]));
+            }
+        }
+        self.rows.clear();
+        self.pending = 0;
+    }
+
+    /// Flushes and gives every channel its times; the channels are free for another group.
+    fn release(&mut self, chans: &mut [ChanBuf]) {
+        self.flush(chans);
+        let n = self.chans.len();
+        for (k, &c) in self.chans.iter().enumerate() {
+            if let Some(ch) = chans.get_mut(c as usize) {
+                if k + 1 == n && ch.time.is_empty() {
+                    ch.time = std::mem::take(&mut self.times);
+                } else {
+                    ch.time.extend_from_slice(&self.times);
+                }
+                ch.owned = false;
+            }
+        }
+        self.times = Vec::new();
+    }
 }
 
 /// How to decode records of one type, built at its first record after its FMT (or FMTU).
@@ -105,7 +162,10 @@ struct Plan {
     /// Instance column index and where to read it.
     instance: Option<(usize, At)>,
     groups: Vec<Group>,
+    /// Group by the raw bytes of the instance field, and by its label (distinct bytes can give
+    /// one label, e.g. text after a NUL).
     index: HashMap<Box<[u8]>, usize>,
+    by_label: HashMap<String, usize>,
     last: usize,
     last_key: Vec<u8>,
     dropped: u64,
@@ -122,6 +182,8 @@ struct ChanBuf {
     mult_id: u8,
     ch: u8,
     alive: bool,
+    /// True while an active group writes this channel (its times are then in the group).
+    owned: bool,
 }
 
 /// A contiguous run of bytes that were not part of a decoded record.
@@ -160,7 +222,7 @@ struct State {
     skip_bytes: u64,
     warnings: Vec<String>,
     /// Plan to drop once the current record is done (FMTU describing its own record's type).
-    drop_plan: Option<u8>,
+    pending_drop: Option<u8>,
 }
 
 pub(crate) fn decode(reader: &mut dyn Read, options: &DataflashOptions) -> Result<DecodedLog> {
@@ -232,7 +294,9 @@ pub(crate) fn decode(reader: &mut dyn Read, options: &DataflashOptions) -> Resul
                 ));
                 break;
             }
-            st.end_skip();
+            if st.skip.is_some() {
+                st.end_skip();
+            }
             let offset = src.offset();
             let rec = &src.window()[..len];
             st.record(ty, rec, offset);
@@ -303,7 +367,7 @@ impl State {
             skip_regions: 0,
             skip_bytes: 0,
             warnings: Vec::new(),
-            drop_plan: None,
+            pending_drop: None,
         }
     }
 
@@ -364,8 +428,8 @@ impl State {
         };
         self.apply(ty, &mut plan, rec);
         self.plans[usize::from(ty)] = Some(plan);
-        if let Some(t) = self.drop_plan.take() {
-            self.plans[usize::from(t)] = None;
+        if let Some(t) = self.pending_drop.take() {
+            self.drop_plan(t);
         }
     }
 
@@ -413,7 +477,16 @@ impl State {
             0
         };
         self.formats[i] = Some(layout);
-        self.plans[i] = None;
+        self.drop_plan(ty);
+    }
+
+    /// Forgets the plan of `ty` after moving its collected records into the channels.
+    fn drop_plan(&mut self, ty: u8) {
+        if let Some(mut plan) = self.plans[usize::from(ty)].take() {
+            for g in &mut plan.groups {
+                g.release(&mut self.chans);
+            }
+        }
     }
 
     /// Moves the record count of type `ty` into the per-name totals (before `ty` changes).
@@ -454,6 +527,7 @@ impl State {
             instance: None,
             groups: Vec::new(),
             index: HashMap::new(),
+            by_label: HashMap::new(),
             last: usize::MAX,
             last_key: Vec::new(),
             dropped: 0,
@@ -572,8 +646,15 @@ impl State {
             ..empty
         };
         if plan.instance.is_none() && !plan.ops.is_empty() {
-            let chans = make_group(&mut self.chans, &mut self.by_name, fmt, &plan.ops, None);
-            plan.groups.push(Group { chans });
+            let chans = make_group(
+                &mut self.chans,
+                &mut self.by_name,
+                fmt,
+                &plan.ops,
+                None,
+                Some(ty),
+            );
+            plan.groups.push(Group::new(chans));
             plan.last = 0;
         }
         plan
@@ -604,49 +685,68 @@ impl State {
                         plan.last_key.clear();
                         plan.last_key.extend_from_slice(key);
                         g
-                    } else if plan.groups.len() >= MAX_INSTANCES {
-                        plan.dropped += 1;
-                        usize::MAX
                     } else {
-                        let label = instance_label(at, rec);
-                        let fmt = self.formats[usize::from(ty)].as_ref();
-                        let chans = match fmt {
-                            Some(f) => make_group(
-                                &mut self.chans,
-                                &mut self.by_name,
-                                f,
-                                &plan.ops,
-                                Some(&label),
-                            ),
-                            None => Vec::new(),
-                        };
-                        plan.groups.push(Group { chans });
-                        let g = plan.groups.len() - 1;
-                        plan.index.insert(key.into(), g);
-                        plan.last = g;
-                        plan.last_key.clear();
-                        plan.last_key.extend_from_slice(key);
+                        let g = self.new_instance(ty, plan, at, rec);
+                        if g != usize::MAX {
+                            if plan.index.len() < 4 * MAX_INSTANCES {
+                                plan.index.insert(key.into(), g);
+                            }
+                            plan.last = g;
+                            plan.last_key.clear();
+                            plan.last_key.extend_from_slice(key);
+                        }
                         g
                     }
                 }
             };
-            if let Some(group) = plan.groups.get(g) {
-                for (op, &c) in plan.ops.iter().zip(&group.chans) {
+            if let Some(group) = plan.groups.get_mut(g) {
+                group.times.push(time);
+                group.rows.extend(plan.ops.iter().map(|op| {
                     let raw = read(rec, op.offset, op.kind);
-                    let v = match op.div {
+                    match op.div {
                         Some(d) => raw / d,
                         None => raw,
-                    };
-                    if let Some(ch) = self.chans.get_mut(c as usize) {
-                        ch.time.push(time);
-                        ch.values.push(v);
                     }
+                }));
+                group.pending += 1;
+                if group.pending >= BATCH {
+                    group.flush(&mut self.chans);
                 }
+            } else {
+                plan.dropped += 1;
             }
         }
         if !matches!(plan.special, Special::None) {
             self.special(&plan.special, rec, time);
         }
+    }
+
+    /// The group for an instance value not seen as these bytes before: by its label, or a new
+    /// one; `usize::MAX` past [`MAX_INSTANCES`].
+    #[inline(never)]
+    fn new_instance(&mut self, ty: u8, plan: &mut Plan, at: At, rec: &[u8]) -> usize {
+        let label = instance_label(at, rec);
+        if let Some(&g) = plan.by_label.get(&label) {
+            return g;
+        }
+        if plan.groups.len() >= MAX_INSTANCES {
+            return usize::MAX;
+        }
+        let chans = match self.formats[usize::from(ty)].as_ref() {
+            Some(f) => make_group(
+                &mut self.chans,
+                &mut self.by_name,
+                f,
+                &plan.ops,
+                Some(&label),
+                Some(ty),
+            ),
+            None => Vec::new(),
+        };
+        plan.groups.push(Group::new(chans));
+        let g = plan.groups.len() - 1;
+        plan.by_label.insert(label, g);
+        g
     }
 
     #[inline(never)]
@@ -724,10 +824,13 @@ impl State {
         let new_instance = fmt.fmtu_instance().filter(|&c| c < fmt.fields.len());
         // Count what came so far under the plan that decoded it (its time and instance fields).
         self.flush_count(ty);
-        let Some(plan) = self.plans[i].take() else {
-            self.drop_plan = Some(ty);
+        let Some(mut plan) = self.plans[i].take() else {
+            self.pending_drop = Some(ty);
             return;
         };
+        for g in &mut plan.groups {
+            g.release(&mut self.chans);
+        }
         let old_instance = plan.instance.map(|(c, _)| c);
         if old_instance != new_instance {
             self.rekey(ty, &plan, new_instance);
@@ -743,7 +846,7 @@ impl State {
                 }
             }
         }
-        self.drop_plan = Some(ty);
+        self.pending_drop = Some(ty);
     }
 
     /// FMTU arrived after records of its type and names a different instance field than the
@@ -795,6 +898,7 @@ impl State {
                         fmt,
                         std::slice::from_ref(op),
                         Some(&label),
+                        None,
                     )[0]
                 });
                 let ch = &mut self.chans[target as usize];
@@ -807,6 +911,11 @@ impl State {
     fn finish(mut self) -> DecodedLog {
         for ty in 0..=255u8 {
             self.flush_count(ty);
+        }
+        for plan in self.plans.iter_mut().flatten() {
+            for g in &mut plan.groups {
+                g.release(&mut self.chans);
+            }
         }
         for (ty, plan) in self.plans.iter().enumerate() {
             if let Some(p) = plan.as_ref().filter(|p| p.dropped > 0) {
@@ -1014,23 +1123,33 @@ fn instance_label(at: At, rec: &[u8]) -> String {
     }
 }
 
-/// Finds or creates the channels of one group (instance) of a message type.
+/// Finds or creates the channels of one group (instance) of a message type. With `owner`, the
+/// group of message type `owner` takes the channels for itself; a channel another active group
+/// already writes (two message types of one name) is not shared: this type's channel is named
+/// `MSG#<type>/Field` instead.
 fn make_group(
     chans: &mut Vec<ChanBuf>,
     by_name: &mut HashMap<String, u32>,
     fmt: &Format,
     ops: &[Op],
     instance: Option<&str>,
+    owner: Option<u8>,
 ) -> Vec<u32> {
     ops.iter()
         .map(|op| {
-            let name = match instance {
-                Some(i) => format!("{}[{i}]/{}", fmt.name, op.label),
-                None => format!("{}/{}", fmt.name, op.label),
+            let msg = match instance {
+                Some(i) => format!("{}[{i}]", fmt.name),
+                None => fmt.name.clone(),
             };
+            let mut name = format!("{msg}/{}", op.label);
+            if let (Some(ty), Some(&i)) = (owner, by_name.get(&name)) {
+                if chans.get(i as usize).is_some_and(|c| c.owned) {
+                    name = format!("{}#{ty}{}/{}", fmt.name, &msg[fmt.name.len()..], op.label);
+                }
+            }
             let idx = match by_name.get(&name) {
-                Some(&i) => i,
-                None => {
+                Some(&i) if chans.get(i as usize).is_some_and(|c| !c.owned) => i,
+                _ => {
                     let i = u32::try_from(chans.len()).unwrap_or(u32::MAX);
                     by_name.insert(name.clone(), i);
                     chans.push(ChanBuf {
@@ -1044,6 +1163,7 @@ fn make_group(
             };
             if let Some(ch) = chans.get_mut(idx as usize) {
                 set_units(ch, fmt, op.col);
+                ch.owned = owner.is_some();
             }
             idx
         })

@@ -214,43 +214,35 @@ pub(crate) fn cstr(bytes: &[u8]) -> &[u8] {
     &bytes[..end]
 }
 
-/// Reads a numeric field at `o`. The caller guarantees `o + kind.size() <= rec.len()` (plans are
-/// built only for layouts whose size equals the record length); text and array kinds read as 0.
+/// Reads a numeric field at `o`. Plans are built only for layouts whose size equals the record
+/// length, so the field is always inside `rec`; were it not, it would read as 0 (never panic).
+/// Text and array kinds read as 0.
 #[inline(always)]
 pub(crate) fn read(rec: &[u8], o: usize, kind: Kind) -> f64 {
     match kind {
-        Kind::I8 => f64::from(rec[o] as i8),
-        Kind::U8 => f64::from(rec[o]),
-        Kind::I16 => f64::from(i16::from_le_bytes([rec[o], rec[o + 1]])),
-        Kind::U16 => f64::from(u16::from_le_bytes([rec[o], rec[o + 1]])),
-        Kind::I32 => f64::from(i32::from_le_bytes(arr4(rec, o))),
-        Kind::U32 => f64::from(u32::from_le_bytes(arr4(rec, o))),
-        Kind::F32 => f64::from(f32::from_le_bytes(arr4(rec, o))),
-        Kind::I64 => i64::from_le_bytes(arr8(rec, o)) as f64,
-        Kind::U64 => u64::from_le_bytes(arr8(rec, o)) as f64,
-        Kind::F64 => f64::from_le_bytes(arr8(rec, o)),
-        Kind::F16 => f16_to_f64(u16::from_le_bytes([rec[o], rec[o + 1]])),
+        Kind::I8 => f64::from(i8::from_le_bytes(le::<1>(rec, o))),
+        Kind::U8 => f64::from(u8::from_le_bytes(le::<1>(rec, o))),
+        Kind::I16 => f64::from(i16::from_le_bytes(le(rec, o))),
+        Kind::U16 => f64::from(u16::from_le_bytes(le(rec, o))),
+        Kind::I32 => f64::from(i32::from_le_bytes(le(rec, o))),
+        Kind::U32 => f64::from(u32::from_le_bytes(le(rec, o))),
+        Kind::F32 => f64::from(f32::from_le_bytes(le(rec, o))),
+        Kind::I64 => i64::from_le_bytes(le(rec, o)) as f64,
+        Kind::U64 => u64::from_le_bytes(le(rec, o)) as f64,
+        Kind::F64 => f64::from_le_bytes(le(rec, o)),
+        Kind::F16 => f16_to_f64(u16::from_le_bytes(le(rec, o))),
         Kind::Text(_) | Kind::I16x32 => 0.0,
     }
 }
 
+/// `N` bytes at `o` with one bounds check (zeros if out of range).
 #[inline(always)]
-fn arr4(rec: &[u8], o: usize) -> [u8; 4] {
-    [rec[o], rec[o + 1], rec[o + 2], rec[o + 3]]
-}
-
-#[inline(always)]
-fn arr8(rec: &[u8], o: usize) -> [u8; 8] {
-    [
-        rec[o],
-        rec[o + 1],
-        rec[o + 2],
-        rec[o + 3],
-        rec[o + 4],
-        rec[o + 5],
-        rec[o + 6],
-        rec[o + 7],
-    ]
+fn le<const N: usize>(rec: &[u8], o: usize) -> [u8; N] {
+    let mut a = [0u8; N];
+    if let Some(s) = rec.get(o..o + N) {
+        a.copy_from_slice(s);
+    }
+    a
 }
 
 /// IEEE 754 binary16 to f64 (format character `g`, which pymavlink reads with struct's `e`).
