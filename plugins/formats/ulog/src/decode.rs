@@ -128,7 +128,8 @@ struct MultiInfo {
 
 struct Parser {
     formats: Formats,
-    /// msg_id -> topic index, [`NO_TOPIC`] or [`DEAD`].
+    /// msg_id -> topic index, [`NO_TOPIC`] or [`DEAD`]; as long as the largest msg_id
+    /// subscribed (PX4 numbers them densely from 0).
     subs: Vec<u32>,
     topics: Vec<Topic>,
     topic_ids: HashMap<(String, u8), u32>,
@@ -138,6 +139,7 @@ struct Parser {
     appended: VecDeque<u64>,
     meta: Metadata,
     multi: Vec<MultiInfo>,
+    multi_ids: HashMap<String, usize>,
     param_changes: u64,
     dropouts: Vec<(u64, u16)>,
     issues: Issues,
@@ -372,7 +374,7 @@ impl Parser {
     fn new(start_ts: u64) -> Self {
         Parser {
             formats: Formats::default(),
-            subs: vec![NO_TOPIC; 1 << 16],
+            subs: Vec::new(),
             topics: Vec::new(),
             topic_ids: HashMap::new(),
             in_data: false,
@@ -381,6 +383,7 @@ impl Parser {
             appended: VecDeque::new(),
             meta: Metadata::default(),
             multi: Vec::new(),
+            multi_ids: HashMap::new(),
             param_changes: 0,
             dropouts: Vec::new(),
             issues: Issues::default(),
@@ -471,7 +474,7 @@ impl Parser {
             return;
         }
         let id = usize::from(u16::from_le_bytes([p[0], p[1]]));
-        let ti = self.subs[id];
+        let ti = self.subs.get(id).copied().unwrap_or(NO_TOPIC);
         if ti >= DEAD {
             if ti == NO_TOPIC {
                 self.issues.add(
@@ -507,6 +510,9 @@ impl Parser {
         }
         let multi_id = p[0];
         let id = usize::from(u16::from_le_bytes([p[1], p[2]]));
+        if self.subs.len() <= id {
+            self.subs.resize(id + 1, NO_TOPIC);
+        }
         let name = String::from_utf8_lossy(&p[3..]).into_owned();
         let key = (name, multi_id);
         if let Some(&ti) = self.topic_ids.get(&key) {
@@ -581,16 +587,22 @@ impl Parser {
             self.malformed(off, b'M', p.len());
             return;
         };
-        match self.multi.iter_mut().find(|m| m.key == key) {
-            Some(m) => match m.groups.last_mut() {
-                Some(g) if continued != 0 => g.extend_from_slice(value),
-                _ => m.groups.push(value.to_vec()),
-            },
-            None => self.multi.push(MultiInfo {
-                key,
-                ty,
-                groups: vec![value.to_vec()],
-            }),
+        match self.multi_ids.get(&key) {
+            Some(&i) => {
+                let m = &mut self.multi[i];
+                match m.groups.last_mut() {
+                    Some(g) if continued != 0 => g.extend_from_slice(value),
+                    _ => m.groups.push(value.to_vec()),
+                }
+            }
+            None => {
+                self.multi_ids.insert(key.clone(), self.multi.len());
+                self.multi.push(MultiInfo {
+                    key,
+                    ty,
+                    groups: vec![value.to_vec()],
+                });
+            }
         }
     }
 

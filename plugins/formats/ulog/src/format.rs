@@ -204,6 +204,8 @@ pub(crate) struct Shape {
 pub(crate) struct Formats {
     defs: HashMap<String, Format>,
     sizes: HashMap<String, usize>,
+    /// Shapes by top-level type, so repeated subscriptions cost a look-up.
+    shapes: HashMap<String, Result<Shape, String>>,
 }
 
 impl Formats {
@@ -211,6 +213,7 @@ impl Formats {
     pub(crate) fn insert(&mut self, name: String, format: Format) {
         self.defs.insert(name, format);
         self.sizes.clear();
+        self.shapes.clear();
     }
 
     /// Full size in bytes of type `name`, nested types included.
@@ -249,6 +252,15 @@ impl Formats {
 
     /// Record size and timestamp offset of top-level type `name`.
     pub(crate) fn shape(&mut self, name: &str) -> Result<Shape, String> {
+        if let Some(s) = self.shapes.get(name) {
+            return s.clone();
+        }
+        let s = self.compute_shape(name);
+        self.shapes.insert(name.to_string(), s.clone());
+        s
+    }
+
+    fn compute_shape(&mut self, name: &str) -> Result<Shape, String> {
         self.size_of(name, 0)?;
         let fields = match self.defs.get(name) {
             Some(f) => f.fields.clone(),

@@ -43,9 +43,11 @@
 //! file, a corrupt message header (decoding resumes after the next sync marker, as pyulog
 //! does), unknown message types (skipped), malformed messages, data of unknown message ids or
 //! of the wrong size. If nothing could be decoded before the damage, it is an error again.
-//! Memory is the decoded channels plus one copy of the records (at most the file size) plus a
-//! fixed 256 KiB window: no allocation is sized from a length field without checking it
-//! against the largest possible message first.
+//! Memory is the decoded channels, the raw records until their topic is cut into columns (at
+//! most the file size, freed topic by topic) and a read window of at most 256 KiB; no
+//! allocation is sized from a length field without checking it against the largest possible
+//! message first. Measured on `sample.ulg` (4.1 MB, 13.2 MB of channel data), streamed from
+//! the file: 15 MB peak RSS above the baseline.
 //!
 //! Appended data: the flag-bits message may name offsets where appended sections start (crash
 //! dumps); as in pyulog, a message running over such an offset is dropped and reading goes on

@@ -1,13 +1,16 @@
 //! A forward-only byte window over `dyn Read`.
 //!
-//! ULog messages are at most 3 + 65535 bytes, so a fixed window a few times that size always
+//! ULog messages are at most 3 + 65535 bytes, so a window of a few times that size always
 //! holds one whole message: memory stays constant whatever the file size, and the hot loop
-//! slices messages straight out of the window instead of copying each one.
+//! slices messages straight out of the window instead of copying each one. The window starts
+//! small and grows only as far as the input needs (a tiny file costs a tiny buffer).
 
 use std::io::{ErrorKind, Read};
 
-/// Window size: four times the largest possible message, so refills are rare.
+/// Largest window: four times the largest possible message, so refills are rare.
 const WINDOW: usize = 256 * 1024;
+/// First window size.
+const START: usize = 8 * 1024;
 
 pub(crate) struct Stream<'a> {
     src: &'a mut dyn Read,
@@ -25,7 +28,7 @@ impl<'a> Stream<'a> {
     pub(crate) fn new(src: &'a mut dyn Read) -> Self {
         Stream {
             src,
-            buf: vec![0; WINDOW],
+            buf: vec![0; START],
             pos: 0,
             end: 0,
             base: 0,
@@ -55,6 +58,12 @@ impl<'a> Stream<'a> {
             self.base += self.pos as u64;
             self.end -= self.pos;
             self.pos = 0;
+        }
+        if self.buf.len() < WINDOW {
+            // Grow at each refill: a large file reaches the full window after three, a small
+            // one never needs it.
+            let len = (self.buf.len() * 4).max(n).min(WINDOW);
+            self.buf.resize(len, 0);
         }
         while self.end < n {
             match self.src.read(&mut self.buf[self.end..]) {

@@ -389,3 +389,35 @@ fn a_reader_that_fails_midway_gives_an_io_error() {
         .unwrap_err();
     assert!(matches!(err, Error::Io(_)), "{err}");
 }
+
+#[test]
+fn many_subscriptions_and_keys_cost_linear_time() {
+    // Each of these would be quadratic with a linear search or an uncached layout; 30 000 of
+    // each take milliseconds when the costs are linear.
+    let mut fields = String::from("wide:");
+    for i in 0..3_000 {
+        fields.push_str(&format!("uint8_t f{i};"));
+    }
+    let mut w = Writer::new(0);
+    w.format(&fields);
+    for i in 0..30_000u32 {
+        w.multi_info(false, &format!("char[1] key{i}"), b"x");
+    }
+    for i in 0..30_000u32 {
+        w.subscribe((i % 256) as u8, (i % 60_000) as u16, "wide");
+    }
+    let started = std::time::Instant::now();
+    let log = decode_bytes(&w.bytes).unwrap();
+    assert!(
+        started.elapsed().as_secs_f64() < 20.0,
+        "{:?}",
+        started.elapsed()
+    );
+    assert_eq!(log.metadata.info.len(), 30_000);
+    let warning = log
+        .warnings
+        .iter()
+        .find(|w| w.contains("timestamp"))
+        .unwrap();
+    assert!(warning.contains("(30000x"), "{warning}");
+}
