@@ -5,6 +5,7 @@ use std::hint::black_box;
 use sysid_core::signal::Rng;
 use sysid_core::{Dataset, FitContext};
 use sysid_lse::LseParams;
+use sysid_lse::svf::{Hold, Svf, SvfState};
 
 /// `z'' + 0.804 z' = 0.016 Uz - 9.744` simulated exactly (Uz held between samples).
 fn dataset(n: usize) -> Dataset {
@@ -38,6 +39,33 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("altitude_svf_1e6", |b| {
         b.iter(|| black_box(lse.fit(black_box(&data), &ctx).expect("fit")))
+    });
+    // The filtering part alone (three signals through (s + 5)^-2), to split the figure above
+    // between the filters and the least squares.
+    let fz = Svf::new(2, 5.0, data.sample_time, Hold::Foh).expect("filter");
+    let fu = Svf::new(2, 5.0, data.sample_time, Hold::Zoh).expect("filter");
+    group.bench_function("svf_filters_only_1e6", |b| {
+        b.iter(|| {
+            let (y, u) = (&data.output, &data.inputs[0]);
+            let (mut sz, mut su, mut s1) = (
+                SvfState::default(),
+                SvfState::default(),
+                SvfState::default(),
+            );
+            let (mut oz, mut ou, mut o1) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+            let mut acc = 0.0;
+            for k in 0..y.len() {
+                let next = y.get(k + 1).copied().unwrap_or(y[k]);
+                fz.outputs(&sz, y[k], &mut oz);
+                fu.outputs(&su, u[k], &mut ou);
+                fu.outputs(&s1, 1.0, &mut o1);
+                acc += oz[2] + ou[0] + o1[0];
+                fz.step(&mut sz, y[k], next);
+                fu.step(&mut su, u[k], u[k]);
+                fu.step(&mut s1, 1.0, 1.0);
+            }
+            black_box(acc)
+        })
     });
     group.finish();
 }

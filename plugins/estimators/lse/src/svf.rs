@@ -143,11 +143,19 @@ impl Svf {
     #[inline]
     pub fn step(&self, st: &mut SvfState, x_k: f64, x_next: f64) {
         let n = self.n;
-        let mut next = [0.0; MAX_ORDER];
         let ramp = match self.hold {
             Hold::Zoh => 0.0,
             Hold::Foh => x_next - x_k,
         };
+        if n == 2 {
+            // The altitude model's order, unrolled: this loop dominates long fits.
+            let (a, b) = (st.x[0], st.x[1]);
+            let p = &self.phi;
+            st.x[0] = p[0] * a + p[1] * b + self.g0[0] * x_k + self.g1[0] * ramp;
+            st.x[1] = p[2] * a + p[3] * b + self.g0[1] * x_k + self.g1[1] * ramp;
+            return;
+        }
+        let mut next = [0.0; MAX_ORDER];
         for (i, v) in next.iter_mut().enumerate().take(n) {
             let row = &self.phi[i * n..(i + 1) * n];
             let mut acc = self.g0[i] * x_k + self.g1[i] * ramp;
