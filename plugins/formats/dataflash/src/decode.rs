@@ -1142,10 +1142,12 @@ fn make_group(
                 None => fmt.name.clone(),
             };
             let mut name = format!("{msg}/{}", op.label);
-            if let (Some(ty), Some(&i)) = (owner, by_name.get(&name)) {
-                if chans.get(i as usize).is_some_and(|c| c.owned) {
-                    name = format!("{}#{ty}{}/{}", fmt.name, &msg[fmt.name.len()..], op.label);
-                }
+            let taken = by_name
+                .get(&name)
+                .is_some_and(|&i| chans.get(i as usize).is_some_and(|c| c.owned));
+            if let (Some(ty), true) = (owner, taken) {
+                let inst = instance.map(|i| format!("[{i}]")).unwrap_or_default();
+                name = format!("{}#{ty}{inst}/{}", fmt.name, op.label);
             }
             let idx = match by_name.get(&name) {
                 Some(&i) if chans.get(i as usize).is_some_and(|c| !c.owned) => i,
