@@ -113,6 +113,9 @@ struct FitArgs {
     /// Validation window end (s).
     #[arg(long, allow_negative_numbers = true)]
     validate_end: Option<f64>,
+    /// Fit only the longest segment flown in this flight mode (e.g. ALT_HOLD, POSCTL).
+    #[arg(long)]
+    mode: Option<String>,
     /// Grid period (s); default the output channel's median period. Also the sample time of a
     /// file without a time column.
     #[arg(long)]
@@ -196,11 +199,9 @@ fn fit(args: &FitArgs) -> Result<()> {
         params,
         spec,
         validation,
+        mode: args.mode.clone(),
     };
-    let ctx = FitContext {
-        seed: args.seed,
-        ..FitContext::default()
-    };
+    let ctx = FitContext::with_seed(args.seed);
     let report = sysid_plugins::fit(&log, &req, &ctx)?;
     if args.json {
         print_json(&report)

@@ -41,6 +41,11 @@ fn num(v: f64) -> String {
     }
 }
 
+fn vec_str(v: &[f64]) -> String {
+    let items: Vec<String> = v.iter().map(|x| num(*x)).collect();
+    format!("[{}]", items.join(", "))
+}
+
 /// A table of a log's channels and metadata.
 pub fn channels_table(log: &FlightLog) -> String {
     let mut s = String::new();
@@ -121,41 +126,25 @@ pub fn fit_table(r: &FitReport) -> String {
                 "model: polynomial A(q) y = B(q) u + C(q) e, nk = {:?}",
                 p.nk
             );
-            let _ = writeln!(
-                s,
-                "  A = {:?}",
-                p.a.iter().map(|v| num(*v)).collect::<Vec<_>>()
-            );
+            let _ = writeln!(s, "  A = {}", vec_str(&p.a));
             for (i, b) in p.b.iter().enumerate() {
                 let _ = writeln!(
                     s,
-                    "  B[{}] = {:?}",
+                    "  B[{}] = {}",
                     d.inputs.get(i).map(String::as_str).unwrap_or("?"),
-                    b.iter().map(|v| num(*v)).collect::<Vec<_>>()
+                    vec_str(b)
                 );
             }
             if p.c.len() > 1 {
-                let _ = writeln!(
-                    s,
-                    "  C = {:?}",
-                    p.c.iter().map(|v| num(*v)).collect::<Vec<_>>()
-                );
+                let _ = writeln!(s, "  C = {}", vec_str(&p.c));
             }
         }
         Model::TransferFunction(tf) => {
             let _ = writeln!(s, "model: transfer function, delay {} s", num(tf.delay));
             for n in &tf.num {
-                let _ = writeln!(
-                    s,
-                    "  num = {:?}",
-                    n.iter().map(|v| num(*v)).collect::<Vec<_>>()
-                );
+                let _ = writeln!(s, "  num = {}", vec_str(&n));
             }
-            let _ = writeln!(
-                s,
-                "  den = {:?}",
-                tf.den.iter().map(|v| num(*v)).collect::<Vec<_>>()
-            );
+            let _ = writeln!(s, "  den = {}", vec_str(&tf.den));
         }
         Model::Physical(p) => {
             let _ = writeln!(s, "model: {} template, {}", p.template, p.equation);

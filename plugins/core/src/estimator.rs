@@ -68,6 +68,14 @@ impl FitContext {
         }
     }
 
+    /// A context that is never cancelled and reports nowhere, with `seed`.
+    pub fn with_seed(seed: u64) -> Self {
+        FitContext {
+            seed,
+            ..FitContext::default()
+        }
+    }
+
     /// True once cancellation was requested.
     pub fn is_cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)

@@ -12,12 +12,16 @@ use std::path::Path;
 
 use sysid_core::{
     Dataset, DatasetSpec, DecodeOptions, Decoder, Error, Estimator, FitContext, FitReport,
-    FlightLog, RawParams, Result,
+    FlightLog, ModeSegment, RawParams, Result, Window,
 };
 
 /// Every decoder, binary formats first: CSV accepts almost any text, so it is tried last.
 pub fn decoders() -> Vec<Box<dyn Decoder>> {
-    vec![sysid_format_csv::decoder()]
+    vec![
+        sysid_format_ulog::decoder(),
+        sysid_format_dataflash::decoder(),
+        sysid_format_csv::decoder(),
+    ]
 }
 
 /// Every estimator.
@@ -118,6 +122,51 @@ pub struct FitRequest {
     pub spec: DatasetSpec,
     /// Optional validation window `(start, end)`.
     pub validation: Option<(Option<f64>, Option<f64>)>,
+    /// Restrict the estimation window to the longest segment in this flight mode.
+    pub mode: Option<String>,
+}
+
+/// The window of the longest segment of the log in flight mode `mode` (case-insensitive),
+/// intersected with `window`.
+pub fn mode_window(log: &FlightLog, mode: &str, window: Window) -> Result<Window> {
+    let segs: Vec<&ModeSegment> = log
+        .metadata
+        .modes
+        .iter()
+        .filter(|m| m.mode.eq_ignore_ascii_case(mode))
+        .collect();
+    let Some(best) = segs
+        .iter()
+        .max_by(|a, b| (a.end - a.start).total_cmp(&(b.end - b.start)))
+    else {
+        let mut known: Vec<&str> = log.metadata.modes.iter().map(|m| m.mode.as_str()).collect();
+        known.sort_unstable();
+        known.dedup();
+        let known = if known.is_empty() {
+            "the log records no flight modes".to_string()
+        } else {
+            format!("the log has {}", known.join(", "))
+        };
+        return Err(Error::arg(
+            "--mode",
+            format!("no segment in mode `{mode}`; {known}"),
+        ));
+    };
+    let start = window.start.map_or(best.start, |s| s.max(best.start));
+    let end = window.end.map_or(best.end, |e| e.min(best.end));
+    if start >= end {
+        return Err(Error::arg(
+            "--mode",
+            format!(
+                "the `{mode}` segment {:.3}..{:.3} s does not overlap the window given",
+                best.start, best.end
+            ),
+        ));
+    }
+    Ok(Window {
+        start: Some(start),
+        end: Some(end),
+    })
 }
 
 /// Checks a request against a log without fitting: estimator, parameters, channels, windows.
@@ -129,7 +178,14 @@ pub fn prepare(log: &FlightLog, req: &FitRequest) -> Result<(Dataset, Option<Dat
         return Err(Error::arg("--input", "give at least one input channel"));
     }
     est.check_params(&req.params, req.spec.inputs.len())?;
-    let data = Dataset::from_log(log, &req.spec)?;
+    let data = match &req.mode {
+        Some(mode) => {
+            let mut spec = req.spec.clone();
+            spec.window = mode_window(log, mode, spec.window)?;
+            Dataset::from_log(log, &spec)?
+        }
+        None => Dataset::from_log(log, &req.spec)?,
+    };
     let val = match req.validation {
         Some((s, e)) => {
             let mut vspec = req.spec.with_window(s, e);
