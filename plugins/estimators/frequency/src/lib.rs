@@ -1,3 +1,40 @@
-//! `sysid-frequency`: CIFER-style frequency-domain identification (METHODS.md section 6).
+//! `sysid-frequency`: CIFER-style frequency-domain identification (METHODS.md section 6;
+//! paper 002; Tischler and Remple), estimator id `freq`.
 //!
-//! Placeholder: the estimator arrives with the CIA and frequency-domain issue.
+//! What it is:
+//!
+//! - [`spectra`]: Welch auto/cross spectra with Hann windows and overlap, at the FFT bins with
+//!   scipy's conventions ([`spectra::welch`]) and, exactly, at arbitrary (log-spaced)
+//!   frequencies for any number of signals ([`spectra::spectral_matrix`]);
+//! - [`composite`]: CIFER's composite of several window lengths, weighted per frequency by the
+//!   random error `eps = 0.7416 sqrt(1 - gamma^2) / (|gamma| sqrt(2 n_d))`;
+//! - [`miso`]: conditioned frequency responses `H = Gxx^-1 Gxy`, partial and multiple
+//!   coherence, for any number of inputs, and the input-correlation check;
+//! - [`navfit`]: the NAVFIT cost (book coherence weighting, with the compatibility switch) and a
+//!   bounded Levenberg-Marquardt minimiser; [`seed`]: ARX (time-domain, `sysid-linalg`) and
+//!   Sanathanan-Koerner starting points;
+//! - [`estimator`]: the `freq` estimator (typed parameters, fitted result, and the
+//!   `sysid_core::Estimator` adapter [`FreqEstimator`]).
+//!
+//! The fitted model is a `sysid_core::TransferFunction` with delay (one numerator per input over
+//! a common denominator), so core simulates it for the time-domain verification (`j_rms`,
+//! `tic`, `fit_percent` on a validation window). NAVFIT `cost`, `cost_verdict` and
+//! `coherence_mean` travel in `diagnostics.extra["metrics"]`, which `sysid_core::FitReport`
+//! moves to `metrics.estimation`.
+//!
+//! What it is not: no state-space identification (CIFER's DERIVID), no real-time or recursive
+//! spectra, no frequency-sweep design, no log decoding.
+
+pub mod composite;
+pub mod estimator;
+pub mod miso;
+pub mod navfit;
+pub mod seed;
+pub mod spectra;
+
+pub use estimator::{FittedFreq, Freq, FreqEstimator, FreqParams, FreqValidParams, Verdict};
+
+/// The estimators of this crate, for the registry.
+pub fn estimators() -> Vec<Box<dyn sysid_core::Estimator>> {
+    vec![Box::new(FreqEstimator)]
+}
