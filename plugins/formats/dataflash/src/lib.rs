@@ -35,6 +35,8 @@
 //!   column; in old logs without FMTU, an integer column named `I` or `Instance` (e.g. log171's
 //!   `UBX1[0]/jamInd`). Old logs that number instances in the message name keep those names
 //!   (`IMU`, `IMU2`, `IMU3`), as pymavlink does. The instance column itself is not a channel.
+//!   Should two message types carry one name (a damaged log), the second one's channels are
+//!   named `MSG#<type>/Field` rather than mixed into the first one's.
 //! - Time: `TimeUS / 1e6` or `TimeMS / 1e3` seconds since boot; old GPS records, whose `TimeMS`
 //!   is the GPS time of week, use their `T` column (ms since boot) and keep `GPS/TimeMS` as a
 //!   channel. The time column is not a channel. **Records without a time field (old `PARM`,
@@ -47,6 +49,8 @@
 //!   [`DataflashOptions::apply_multipliers`] multiplies the values instead and keeps the base
 //!   unit. Old logs have no units.
 //! - Not channels: text fields; FMT, FMTU, UNIT, MULT; PARM (it goes to parameters).
+//! - [`sysid_core::DecodeOptions`] has nothing for this format (it is self-describing) and is
+//!   ignored; [`DataflashOptions`] holds the DataFlash choices.
 //!
 //! # Metadata
 //!

@@ -329,3 +329,27 @@ fn mode_numbers_stay_numbers_for_a_vehicle_that_is_not_a_copter() {
     assert_eq!(d.log.metadata.modes[0].mode, "10");
     assert_eq!(d.log.metadata.vehicle, None);
 }
+
+#[test]
+fn two_message_types_of_one_name_do_not_share_channels() {
+    let mut l = fmt_of_fmt();
+    l.extend(fmt(0x81, "ATT", "If", "TimeMS,Roll"));
+    l.extend(fmt(0x82, "ATT", "If", "TimeMS,Roll"));
+    for (ty, t, v) in [
+        (0x81u8, 1000u32, 1.0f32),
+        (0x82, 1500, 2.0),
+        (0x81, 2000, 3.0),
+    ] {
+        let mut b = t.to_le_bytes().to_vec();
+        b.extend(v.to_le_bytes());
+        l.extend(rec(ty, &b));
+    }
+    let d = ok(&l);
+    let a = d.log.channel("ATT/Roll").unwrap();
+    assert_eq!(
+        (a.time.as_slice(), a.values.as_slice()),
+        (&[1.0, 2.0][..], &[1.0, 3.0][..])
+    );
+    assert_eq!(values(&d, "ATT#130/Roll"), [2.0]);
+    assert_eq!(d.message_types["ATT"].count, 3);
+}
