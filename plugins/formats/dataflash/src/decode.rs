@@ -108,6 +108,8 @@ struct Group {
     rows: Vec<f64>,
     /// Records in `rows`.
     pending: usize,
+    /// A record's time was not after the previous one's (checked while the times are in cache).
+    unordered: bool,
 }
 
 impl Group {
@@ -142,6 +144,11 @@ impl Group {
         let n = self.chans.len();
         for (k, &c) in self.chans.iter().enumerate() {
             if let Some(ch) = chans.get_mut(c as usize) {
+                let joins_in_order = match (ch.time.last(), self.times.first()) {
+                    (Some(a), Some(b)) => b > a,
+                    _ => true,
+                };
+                ch.unordered |= self.unordered || !joins_in_order;
                 if k + 1 == n && ch.time.is_empty() {
                     ch.time = std::mem::take(&mut self.times);
                 } else {
@@ -184,6 +191,8 @@ struct ChanBuf {
     alive: bool,
     /// True while an active group writes this channel (its times are then in the group).
     owned: bool,
+    /// Some time stamp is not after the one before it.
+    unordered: bool,
 }
 
 /// A contiguous run of bytes that were not part of a decoded record.
@@ -700,6 +709,13 @@ impl State {
                 }
             };
             if let Some(group) = plan.groups.get_mut(g) {
+                if group
+                    .times
+                    .last()
+                    .is_some_and(|&last| not_after(time, last))
+                {
+                    group.unordered = true;
+                }
                 group.times.push(time);
                 group.rows.extend(plan.ops.iter().map(|op| {
                     let raw = read(rec, op.offset, op.kind);
@@ -902,6 +918,9 @@ impl State {
                     )[0]
                 });
                 let ch = &mut self.chans[target as usize];
+                if ch.time.last().is_some_and(|&last| not_after(t, last)) {
+                    ch.unordered = true;
+                }
                 ch.time.push(t);
                 ch.values.push(v);
             }
@@ -948,10 +967,7 @@ impl State {
                     *v *= m;
                 }
             }
-            if c.time
-                .windows(2)
-                .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-            {
+            if c.unordered {
                 not_increasing.push(c.name.clone());
             }
             channels.push(Channel {
@@ -1112,6 +1128,12 @@ fn instance_column(fmt: &Format, modern: bool) -> Option<usize> {
         None
     };
     c.filter(|&c| c < fmt.fields.len())
+}
+
+/// True unless `t` is strictly after `last` (NaN stamps count as out of order).
+#[inline(always)]
+fn not_after(t: f64, last: f64) -> bool {
+    t.partial_cmp(&last) != Some(std::cmp::Ordering::Greater)
 }
 
 /// Instance value as it appears in channel names: the integer, or the text for text fields.
