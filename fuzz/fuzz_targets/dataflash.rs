@@ -25,10 +25,17 @@ fn check(log: &FlightLog, input_len: usize) {
     for c in &log.channels {
         assert_eq!(c.time.len(), c.values.len(), "{}", c.name);
     }
-    // One sample needs at least one input byte; warnings are capped.
+    // A sample takes at least one input byte (the bound is loose); warnings are capped.
     let samples: usize = log.channels.iter().map(|c| c.len()).sum();
-    assert!(samples <= 32 * input_len, "{samples} samples from {input_len} bytes");
-    assert!(log.warnings.len() < 2_000, "{} warnings", log.warnings.len());
+    assert!(
+        samples <= 32 * input_len,
+        "{samples} samples from {input_len} bytes"
+    );
+    assert!(
+        log.warnings.len() < 2_000,
+        "{} warnings",
+        log.warnings.len()
+    );
 }
 
 fuzz_target!(|data: &[u8]| {

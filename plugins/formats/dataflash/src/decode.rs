@@ -16,6 +16,10 @@ use crate::{DataflashOptions, DecodedLog, ID, MessageType};
 /// At most this many distinct instance values per message type; real logs have a handful
 /// (NVF names reach dozens). Protects memory and time against crafted files.
 const MAX_INSTANCES: usize = 1024;
+/// At most this many channels in all (a full modern log has a few thousand): with 1024
+/// instances of many types a crafted file could otherwise ask for ~100 bytes of channel
+/// bookkeeping per input byte.
+const MAX_CHANNELS: usize = 100_000;
 /// Damaged regions reported one by one; later ones are summed up in one warning.
 const MAX_SKIP_WARNINGS: usize = 16;
 /// Records collected per group before they move into the channels (see [`Group`]).
@@ -745,7 +749,7 @@ impl State {
         if let Some(&g) = plan.by_label.get(&label) {
             return g;
         }
-        if plan.groups.len() >= MAX_INSTANCES {
+        if plan.groups.len() >= MAX_INSTANCES || self.chans.len() + plan.ops.len() > MAX_CHANNELS {
             return usize::MAX;
         }
         let chans = match self.formats[usize::from(ty)].as_ref() {
@@ -941,7 +945,7 @@ impl State {
                 let name = self.formats[ty].as_ref().map_or("?", |f| f.name.as_str());
                 self.warnings.push(format!(
                     "dropped {} record(s) of `{name}`: more than {MAX_INSTANCES} distinct \
-                     instance values",
+                     instance values (or {MAX_CHANNELS} channels in all)",
                     p.dropped
                 ));
             }
