@@ -2,7 +2,10 @@
 //!
 //! `cargo bench -p sysid-format-ulog --bench decode`. Each iteration decodes the file 25 times
 //! (sample.ulg: 25 x 4.05 MB = 101 MB), so one measurement covers more than 100 MB;
-//! criterion reports the rate in bytes per second of input.
+//! criterion reports the rate in bytes per second of input. About half of the time is page
+//! faults on the fresh output (13 MB of f64 for sample.ulg): glibc hands freed memory back
+//! to the kernel between iterations. For the steady state of a long-running process run with
+//! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};

@@ -57,13 +57,13 @@
 //! # Why not the `px4-ulog` crate
 //!
 //! `px4-ulog` 0.6.1 (PX4's own) covers the message types, but not what this plugin must
-//! guarantee: its parser indexes message payloads without length checks in places (an empty
-//! `P` message panics with an index out of bounds, checked with 0.6.1), stops at the first data message of an unknown id or the wrong
-//! size (pyulog skips it and goes on), refuses duplicate definitions that pyulog accepts,
-//! flattens every definition up front (memory not bounded by the data in the file), gives no
-//! byte offsets in its errors, and handles appended data only for a seekable `File`, while
-//! [`sysid_core::Decoder::decode`] reads a `dyn Read`. The decoder here is written by hand and
-//! is about as much code as the glue around `px4-ulog` would have been.
+//! guarantee: its parser indexes payloads without length checks in places (an empty `P`
+//! message panics with an index out of bounds; checked against 0.6.1), stops at the first
+//! data message of an unknown id or the wrong size (pyulog skips it and goes on), refuses
+//! duplicate definitions that pyulog accepts, flattens every definition up front (memory not
+//! bounded by the data in the file), gives no byte offsets in its errors, and handles appended
+//! data only for a seekable `File`, while [`sysid_core::Decoder::decode`] reads a `dyn Read`.
+//! So the decoder here is written by hand.
 //!
 //! [ULog format]: https://docs.px4.io/main/en/dev_log/ulog_file_format.html
 
