@@ -31,6 +31,9 @@ use crate::orders::{self, Orders};
 pub const ARMAX_ID: &str = "armax";
 /// Version of the ARMAX estimator.
 pub const ARMAX_VERSION: u32 = 1;
+/// Rows per ELS sweep chunk: a multiple of the solver's block, small enough for L2.
+const ELS_CHUNK: usize = DEFAULT_BLOCK_ROWS * 16;
+
 /// Largest accepted `max_iter`.
 pub const MAX_ITER: usize = 10_000;
 
@@ -280,9 +283,13 @@ fn innovations(
     out: &mut Vec<f64>,
 ) -> f64 {
     let d = orders.n_params();
+    let n = data.len();
     let c = &theta[d - orders.nc..];
-    orders::regression_residuals(orders, k0, theta, &data.output, &data.inputs, None, out);
-    for k in k0..out.len() {
+    out.resize(n, 0.0);
+    out[..k0].fill(0.0);
+    let (y, u) = (&data.output, &data.inputs);
+    orders::regression_residuals(orders, k0..n, theta, y, u, None, out);
+    for k in k0..n {
         let mut v = out[k];
         for (i, ci) in c.iter().enumerate() {
             v -= ci * out[k - 1 - i];
@@ -507,9 +514,11 @@ impl Armax {
             .map_err(|e| orders::ls_error(e, &arx_orders, names))?;
         let mut theta_prev = arx.theta.clone();
         theta_prev.resize(d, 0.0);
-        let mut xi = Vec::with_capacity(y.len());
-        orders::regression_residuals(&arx_orders, k0, &arx.theta, y, u, None, &mut xi);
-        let mut xi_next = Vec::with_capacity(y.len());
+        let n = y.len();
+        // xi^(i-1), computed during pass i just ahead of the rows that use its lags (one sweep
+        // over the signals per pass), and xi^(i-2) that it is computed from.
+        let mut xi = vec![0.0; n];
+        let mut xi_prev = vec![0.0; n];
         let mut last = None;
         let mut change = f64::INFINITY;
         let mut iterations = 0;
@@ -522,12 +531,23 @@ impl Armax {
             ctx.check()?;
             ctx.progress(share * it as f64 / p.max_iter as f64, "armax: els");
             let mut ls = LeastSquares::new(d);
-            orders::push_regression(&mut ls, orders, k0, y, u, Some(&xi), y);
+            let mut start = k0;
+            while start < n {
+                let rows = start..(start + ELS_CHUNK).min(n);
+                if it == 1 {
+                    let r = rows.clone();
+                    orders::regression_residuals(&arx_orders, r, &arx.theta, y, u, None, &mut xi);
+                } else {
+                    let (r, prev) = (rows.clone(), Some(xi_prev.as_slice()));
+                    orders::regression_residuals(orders, r, &theta_prev, y, u, prev, &mut xi);
+                }
+                orders::push_regression(&mut ls, orders, rows.clone(), y, u, Some(&xi), y);
+                start = rows.end;
+            }
             let sol = ls
                 .finish()
                 .map_err(|e| orders::ls_error(e, orders, names))?;
-            orders::regression_residuals(orders, k0, &sol.theta, y, u, Some(&xi), &mut xi_next);
-            std::mem::swap(&mut xi, &mut xi_next);
+            std::mem::swap(&mut xi, &mut xi_prev);
             change = rel_change(&sol.theta, &theta_prev);
             theta_prev.clone_from(&sol.theta);
             last = Some(sol);

@@ -297,7 +297,7 @@ pub(crate) fn solve_arx(
     orders::push_regression(
         &mut ls,
         orders,
-        k0,
+        k0..data.len(),
         &data.output,
         &data.inputs,
         None,

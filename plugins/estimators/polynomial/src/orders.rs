@@ -5,6 +5,8 @@
 //! columns are then plain shifted slices of the signals, with no negated copy. The sign is
 //! flipped once when a solution leaves this crate ([`to_matlab_signs`]).
 
+use std::ops::Range;
+
 use sysid_core::poles::discrete_poles;
 use sysid_core::{Dataset, Error, Parameter, Polynomial, Result};
 use sysid_linalg::{LeastSquares, LinalgError, LsSolution};
@@ -234,71 +236,78 @@ pub(crate) fn require_excited_inputs(orders: &Orders, data: &Dataset) -> Result<
     Ok(())
 }
 
-/// Pushes rows `k0..N` of the regression `[y lags, u lags, e lags] -> target` into a solver.
-/// Every column is a shifted slice: nothing is materialised beyond the solver's block.
+/// Pushes the rows `rows` (all `>= k0`) of the regression `[y lags, u lags, e lags] ->
+/// target` into a solver. Every column is a shifted slice: nothing is materialised beyond the
+/// solver's block.
 pub(crate) fn push_regression(
     ls: &mut LeastSquares,
     orders: &Orders,
-    k0: usize,
+    rows: Range<usize>,
     y: &[f64],
     inputs: &[Vec<f64>],
     e: Option<&[f64]>,
     target: &[f64],
 ) {
-    let n = y.len();
-    let mut cols: Vec<&[f64]> = Vec::with_capacity(orders.n_params());
-    for i in 1..=orders.na {
-        cols.push(&y[k0 - i..n - i]);
-    }
-    for ((&nb, &nk), u) in orders.nb.iter().zip(&orders.nk).zip(inputs) {
-        for lag in nk..nk + nb {
-            cols.push(&u[k0 - lag..n - lag]);
-        }
-    }
-    if let Some(e) = e {
-        for i in 1..=orders.nc {
-            cols.push(&e[k0 - i..n - i]);
-        }
-    }
-    ls.push_columns(&cols, &target[k0..n]);
+    let cols: Vec<&[f64]> = columns(orders, rows.clone(), y, inputs, e)
+        .map(|(_, c)| c)
+        .collect();
+    ls.push_columns(&cols, &target[rows]);
 }
 
-/// Regression residuals `out[k] = y(k) - phi(k)^T theta` for `k >= k0` (0 before), with
-/// `theta` in internal signs (columns as in [`push_regression`]).
+/// The regressor columns over `rows` with their index: `y(k-i)`, `u(k-lag)`, `e(k-i)` (the
+/// last only when `e` is given).
+fn columns<'a>(
+    orders: &'a Orders,
+    rows: Range<usize>,
+    y: &'a [f64],
+    inputs: &'a [Vec<f64>],
+    e: Option<&'a [f64]>,
+) -> impl Iterator<Item = (usize, &'a [f64])> + 'a {
+    let (s, t) = (rows.start, rows.end);
+    let a = (1..=orders.na).map(move |i| &y[s - i..t - i]);
+    let b = orders
+        .nb
+        .iter()
+        .zip(&orders.nk)
+        .zip(inputs)
+        .flat_map(move |((&nb, &nk), u)| (nk..nk + nb).map(move |lag| &u[s - lag..t - lag]));
+    let c = e
+        .into_iter()
+        .flat_map(move |e| (1..=orders.nc).map(move |i| &e[s - i..t - i]));
+    a.chain(b).chain(c).enumerate()
+}
+
+/// Regression residuals `out[k] = y(k) - phi(k)^T theta` for `k` in `rows` (all `>= k0`;
+/// `out` must be at least `rows.end` long), with `theta` in internal signs (columns as in
+/// [`push_regression`]; without `e` the C part is left out).
+///
+/// Computed in cache-sized chunks so that every signal is read once and `out` written once,
+/// instead of one pass over `out` per parameter.
 pub(crate) fn regression_residuals(
     orders: &Orders,
-    k0: usize,
+    rows: Range<usize>,
     theta: &[f64],
     y: &[f64],
     inputs: &[Vec<f64>],
     e: Option<&[f64]>,
-    out: &mut Vec<f64>,
+    out: &mut [f64],
 ) {
-    let n = y.len();
-    out.clear();
-    out.resize(k0, 0.0);
-    out.extend_from_slice(&y[k0..]);
-    let mut j = 0;
-    let sub = |coef: f64, src: &[f64], out: &mut Vec<f64>| {
-        for (o, s) in out[k0..].iter_mut().zip(src) {
-            *o -= coef * s;
+    const CHUNK: usize = 2048;
+    let cols: Vec<(f64, &[f64])> = columns(orders, rows.clone(), y, inputs, e)
+        .map(|(j, c)| (theta[j], c))
+        .collect();
+    let mut start = rows.start;
+    while start < rows.end {
+        let end = (start + CHUNK).min(rows.end);
+        let o = &mut out[start..end];
+        o.copy_from_slice(&y[start..end]);
+        let at = start - rows.start;
+        for (coef, src) in &cols {
+            for (oi, si) in o.iter_mut().zip(&src[at..at + (end - start)]) {
+                *oi -= coef * si;
+            }
         }
-    };
-    for i in 1..=orders.na {
-        sub(theta[j], &y[k0 - i..n - i], out);
-        j += 1;
-    }
-    for ((&nb, &nk), u) in orders.nb.iter().zip(&orders.nk).zip(inputs) {
-        for lag in nk..nk + nb {
-            sub(theta[j], &u[k0 - lag..n - lag], out);
-            j += 1;
-        }
-    }
-    if let Some(e) = e {
-        for i in 1..=orders.nc {
-            sub(theta[j], &e[k0 - i..n - i], out);
-            j += 1;
-        }
+        start = end;
     }
 }
 
