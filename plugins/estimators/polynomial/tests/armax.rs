@@ -151,3 +151,24 @@ fn arx_fails_the_whiteness_test_on_roll_data_where_armax_passes() {
         "ARMAX residuals of roll data should be white"
     );
 }
+
+#[test]
+fn armax_on_the_exploding_altitude_record_succeeds_and_reports_the_unstable_pole() {
+    let data = table1_data(ALTITUDE, 3);
+    for method in ["els", "pem"] {
+        let fit = armax(&data, method);
+        let d = &fit.diagnostics;
+        let max_pole = d.poles.iter().map(|p| p.abs()).fold(0.0, f64::max);
+        eprintln!(
+            "altitude {method}: largest pole {max_pole:.6}, converged {:?} in {:?}, warnings {:?}",
+            d.converged, d.iterations, d.warnings
+        );
+        assert!(d.unstable, "{method}");
+        assert!((max_pole - 1.00926).abs() < 1e-4, "{method}: {max_pole}");
+        let b3 = fit.parameter("b3").unwrap();
+        assert!(
+            (b3.value - ALTITUDE.b3).abs() < 3.0 * b3.std.unwrap(),
+            "{method}"
+        );
+    }
+}
