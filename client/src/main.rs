@@ -56,7 +56,7 @@ struct ChannelsArgs {
     #[command(flatten)]
     file: FileArgs,
     /// Sample time (s) of a file without a time column.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     ts: Option<f64>,
     /// Print JSON.
     #[arg(long)]
@@ -118,7 +118,7 @@ struct FitArgs {
     mode: Option<String>,
     /// Grid period (s); default the output channel's median period. Also the sample time of a
     /// file without a time column.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     ts: Option<f64>,
     /// Trend removed before fitting.
     #[arg(long, value_enum, default_value = "none")]

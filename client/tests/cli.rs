@@ -352,3 +352,107 @@ fn bad_requests_give_one_clear_sentence_naming_what_is_wrong() {
     let e = fit(&["--input", "u", "--output", "y", "--ts", "-1"]);
     assert!(e.contains("--ts"), "{e}");
 }
+
+fn shared(rel: &str) -> String {
+    format!("{}/../../shared/data/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn stable_with_positive_fit(r: &Value) {
+    let poles = r["diagnostics"]["poles"].as_array().unwrap();
+    assert!(!poles.is_empty());
+    for p in poles {
+        let m = p["re"].as_f64().unwrap().hypot(p["im"].as_f64().unwrap());
+        assert!(m < 1.0, "unstable pole {p}");
+    }
+    assert_eq!(r["diagnostics"]["unstable"], false);
+    let fit = r["metrics"]["estimation"]["fit_percent"].as_f64().unwrap();
+    assert!(fit > 0.0, "fit {fit}");
+}
+
+#[test]
+fn arx_on_the_roll_axis_of_a_real_arducopter_flight_is_stable_with_positive_fit() {
+    let log = shared("logs/ardupilot/log171.bin");
+    let r = ok_json(&[
+        "fit",
+        &log,
+        "--method",
+        "arx",
+        "--input",
+        "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4",
+        "--output",
+        "IMU/GyrX",
+        "--start",
+        "177",
+        "--end",
+        "254",
+        "--param",
+        "na=2",
+        "--param",
+        "nb=3",
+        "--param",
+        "nk=1",
+        "--json",
+    ]);
+    stable_with_positive_fit(&r);
+    assert_eq!(r["data"]["output"], "IMU/GyrX");
+    // IMU at ~50 Hz: the grid is the output's median period.
+    assert!((r["data"]["sample_time"].as_f64().unwrap() - 0.02).abs() < 1e-3);
+    assert!(r["data"]["samples"].as_u64().unwrap() > 3800);
+}
+
+#[test]
+fn arx_on_a_real_px4_log_is_stable_with_positive_fit() {
+    let log = shared("logs/px4/sample_log_small.ulg");
+    // The log has a 0.16 s logging dropout right after its first sample at 20.327 s: start
+    // after it (the gap test below shows the refusal).
+    let r = ok_json(&[
+        "fit",
+        &log,
+        "--method",
+        "arx",
+        "--input",
+        "actuator_controls_0/control[0]",
+        "--output",
+        "vehicle_angular_velocity/xyz[0]",
+        "--start",
+        "20.6",
+        "--param",
+        "na=2",
+        "--param",
+        "nb=3",
+        "--param",
+        "nk=1",
+        "--json",
+    ]);
+    stable_with_positive_fit(&r);
+    assert_eq!(r["data"]["inputs"][0], "actuator_controls_0[0]/control[0]");
+}
+
+#[test]
+fn a_logging_gap_inside_the_window_is_refused_with_its_start_and_length() {
+    let log = shared("logs/px4/sample_log_small.ulg");
+    let e = err_line(&[
+        "fit",
+        &log,
+        "--method",
+        "arx",
+        "--input",
+        "actuator_controls_0/control[0]",
+        "--output",
+        "vehicle_angular_velocity/xyz[0]",
+    ]);
+    assert!(e.contains("gap of 0.16") && e.contains("20.327"), "{e}");
+}
+
+#[test]
+fn channels_of_every_shared_log_decode() {
+    for (file, format) in [
+        ("logs/ardupilot/log171.bin", "dataflash"),
+        ("logs/px4/sample_log_small.ulg", "ulog"),
+        ("logs/px4/sample.ulg", "ulog"),
+    ] {
+        let r = ok_json(&["channels", &shared(file), "--json"]);
+        assert_eq!(r["format"], format, "{file}");
+        assert!(r["channels"].as_array().unwrap().len() > 10, "{file}");
+    }
+}
