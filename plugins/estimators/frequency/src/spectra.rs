@@ -365,10 +365,10 @@ pub fn spectral_matrix(
     let fs = 1.0 / ts;
     let scale = 1.0 / (fs * s2 * n_seg as f64);
     let mut g = vec![zero; w.len() * p * p];
-    let mut sums = vec![zero; pairs.len()];
-    for (k, wk) in w.iter().enumerate() {
-        let theta = wk * ts;
-        dtft_even_odd(&even, &odd, theta, &mut sums);
+    let thetas: Vec<f64> = w.iter().map(|wk| wk * ts).collect();
+    let all = dtft_even_odd(&even, &odd, &thetas);
+    for (k, (theta, sums)) in thetas.iter().zip(&all).enumerate() {
+        let theta = *theta;
         let interior = theta > 1e-12 && theta < PI * (1.0 - 1e-12);
         let f = scale * if interior { 2.0 } else { 1.0 };
         let blk = &mut g[k * p * p..(k + 1) * p * p];
@@ -390,42 +390,69 @@ pub fn spectral_matrix(
     })
 }
 
-/// `sums[q] = sum_tau even[q][tau] cos(theta tau) - j odd[q][tau] sin(theta tau)`.
+/// Frequencies evaluated together in [`dtft_even_odd`]: independent phasor recurrences keep
+/// the floating-point units busy instead of waiting on one chain.
+const DTFT_BLOCK: usize = 4;
+
+/// `out[f][q] = sum_tau even[q][tau] cos(theta_f tau) - j odd[q][tau] sin(theta_f tau)` for
+/// every frequency `theta_f` of `thetas` and every pair `q`.
 ///
-/// The phasor `e^{j theta tau}` advances by multiplication and is re-anchored on the exact
+/// The phasors `e^{j theta tau}` advance by multiplication and are re-anchored on the exact
 /// value every 256 lags, so rounding never accumulates over more than 256 steps.
-fn dtft_even_odd(even: &[Vec<f64>], odd: &[Vec<f64>], theta: f64, sums: &mut [Complex64]) {
+// The lag index runs over several pairs' arrays at once: an index loop is the clear form.
+#[allow(clippy::needless_range_loop)]
+fn dtft_even_odd(even: &[Vec<f64>], odd: &[Vec<f64>], thetas: &[f64]) -> Vec<Vec<Complex64>> {
     const ANCHOR: usize = 256;
-    let (ds, dc) = theta.sin_cos();
     let l = even.first().map_or(0, Vec::len);
-    for (q, sum) in sums.iter_mut().enumerate() {
-        let e = &even[q];
-        let o = &odd[q];
-        let (mut re, mut im) = (0.0, 0.0);
+    let nq = even.len();
+    let mut out = Vec::with_capacity(thetas.len());
+    for chunk in thetas.chunks(DTFT_BLOCK) {
+        let mut th = [0.0; DTFT_BLOCK];
+        th[..chunk.len()].copy_from_slice(chunk);
+        let mut ds = [0.0; DTFT_BLOCK];
+        let mut dc = [0.0; DTFT_BLOCK];
+        for b in 0..DTFT_BLOCK {
+            (ds[b], dc[b]) = th[b].sin_cos();
+        }
+        let mut re = vec![[0.0; DTFT_BLOCK]; nq];
+        let mut im = vec![[0.0; DTFT_BLOCK]; nq];
         let mut start = 0;
         while start < l {
             let end = (start + ANCHOR).min(l);
-            let (mut s, mut c) = (theta * start as f64).sin_cos();
-            if o.is_empty() {
-                for ev in &e[start..end] {
-                    re += ev * c;
-                    let c2 = c * dc - s * ds;
-                    s = s * dc + c * ds;
-                    c = c2;
+            let mut sn = [0.0; DTFT_BLOCK];
+            let mut cs = [0.0; DTFT_BLOCK];
+            for b in 0..DTFT_BLOCK {
+                (sn[b], cs[b]) = (th[b] * start as f64).sin_cos();
+            }
+            for t in start..end {
+                for q in 0..nq {
+                    let ev = even[q][t];
+                    for b in 0..DTFT_BLOCK {
+                        re[q][b] += ev * cs[b];
+                    }
+                    if let Some(ov) = odd[q].get(t) {
+                        for b in 0..DTFT_BLOCK {
+                            im[q][b] -= ov * sn[b];
+                        }
+                    }
                 }
-            } else {
-                for (ev, ov) in e[start..end].iter().zip(&o[start..end]) {
-                    re += ev * c;
-                    im -= ov * s;
-                    let c2 = c * dc - s * ds;
-                    s = s * dc + c * ds;
-                    c = c2;
+                for b in 0..DTFT_BLOCK {
+                    let c2 = cs[b] * dc[b] - sn[b] * ds[b];
+                    sn[b] = sn[b] * dc[b] + cs[b] * ds[b];
+                    cs[b] = c2;
                 }
             }
             start = end;
         }
-        *sum = Complex64::new(re, im);
+        for b in 0..chunk.len() {
+            out.push(
+                (0..nq)
+                    .map(|q| Complex64::new(re[q][b], im[q][b]))
+                    .collect(),
+            );
+        }
     }
+    out
 }
 
 #[cfg(test)]
