@@ -29,6 +29,7 @@ pub fn estimators() -> Vec<Box<dyn Estimator>> {
     let mut all = Vec::new();
     all.extend(sysid_polynomial::estimators());
     all.extend(sysid_lse::estimators());
+    all.extend(sysid_frequency::estimators());
     all
 }
 
