@@ -456,3 +456,54 @@ fn channels_of_every_shared_log_decode() {
         assert!(r["channels"].as_array().unwrap().len() > 10, "{file}");
     }
 }
+
+#[test]
+fn freq_on_the_real_roll_axis_reports_coherence_and_an_honest_verdict() {
+    // Issue 4 test (d). log171 is a closed-loop flight (LOITER, then ACRO), so the motor mix is
+    // largely the controller's reaction to the measured rate: the measured response mixes the
+    // plant with the inverse of the controller and no low-order model fits it well. What must
+    // hold is honesty: a coherence report, a finite cost and the verdict its thresholds give.
+    let log = shared("logs/ardupilot/log171.bin");
+    let r = ok_json(&[
+        "fit",
+        &log,
+        "--method",
+        "freq",
+        "--input",
+        "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4",
+        "--output",
+        "IMU/GyrX",
+        "--start",
+        "177",
+        "--end",
+        "254",
+        "--json",
+    ]);
+    let fr = &r["series"]["frequency_response"];
+    let coh: Vec<f64> = fr["coherence"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(coh.len() >= 20);
+    assert!(coh.iter().all(|c| (0.0..=1.0).contains(c)), "{coh:?}");
+    for key in ["w", "mag_db", "phase_deg", "fit_mag_db", "fit_phase_deg"] {
+        assert_eq!(fr[key].as_array().unwrap().len(), coh.len(), "{key}");
+    }
+    let est = &r["metrics"]["estimation"];
+    let j = est["cost"].as_f64().unwrap();
+    let mean_coh = est["coherence_mean"].as_f64().unwrap();
+    assert!(j.is_finite() && j >= 0.0 && (0.0..=1.0).contains(&mean_coh));
+    let verdict = est["cost_verdict"].as_str().unwrap();
+    let expected = if j <= 50.0 {
+        "excellent"
+    } else if j <= 100.0 {
+        "acceptable"
+    } else {
+        "poor"
+    };
+    assert_eq!(verdict, expected, "J = {j}");
+    eprintln!("log171 roll: J = {j:.1} ({verdict}), mean coherence {mean_coh:.3}");
+    assert_eq!(r["model"]["kind"], "transfer_function");
+}
