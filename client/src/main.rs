@@ -28,6 +28,8 @@ enum Command {
     Channels(ChannelsArgs),
     /// Fit a model to a log locally (no server).
     Fit(FitArgs),
+    /// Write any supported log as MCAP (one channel per topic, JSON or protobuf with schemas).
+    Convert(ConvertArgs),
     /// List the estimators and their parameters.
     Estimators {
         /// Print JSON.
@@ -59,6 +61,29 @@ struct ChannelsArgs {
     #[arg(long, allow_negative_numbers = true)]
     ts: Option<f64>,
     /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum EncodingArg {
+    Protobuf,
+    Json,
+}
+
+#[derive(Args)]
+struct ConvertArgs {
+    #[command(flatten)]
+    file: FileArgs,
+    /// The MCAP file to write.
+    out: PathBuf,
+    /// Message encoding of the MCAP file.
+    #[arg(long, value_enum, default_value = "protobuf")]
+    encoding: EncodingArg,
+    /// Sample time (s) of a file without a time column.
+    #[arg(long, allow_negative_numbers = true)]
+    ts: Option<f64>,
+    /// Print a JSON summary.
     #[arg(long)]
     json: bool,
 }
@@ -146,10 +171,10 @@ fn decode_options(f: &FileArgs, ts: Option<f64>) -> DecodeOptions {
 }
 
 fn load(f: &FileArgs, ts: Option<f64>) -> Result<sysid_core::FlightLog> {
-    if let Some(ts) = ts {
-        if !(ts.is_finite() && ts > 0.0) {
-            anyhow::bail!("--ts: sample time must be a positive number of seconds, got {ts}");
-        }
+    if let Some(ts) = ts
+        && !(ts.is_finite() && ts > 0.0)
+    {
+        anyhow::bail!("--ts: sample time must be a positive number of seconds, got {ts}");
     }
     Ok(sysid_plugins::decode_file(
         &f.file,
@@ -211,6 +236,37 @@ fn fit(args: &FitArgs) -> Result<()> {
     }
 }
 
+fn convert(args: &ConvertArgs) -> Result<()> {
+    let log = load(&args.file, args.ts)?;
+    let encoding = match args.encoding {
+        EncodingArg::Protobuf => sysid_plugins::McapEncoding::Protobuf,
+        EncodingArg::Json => sysid_plugins::McapEncoding::Json,
+    };
+    let summary = sysid_plugins::convert_to_mcap(&log, &args.out, encoding)?;
+    if args.json {
+        return print_json(&serde_json::json!({
+            "out": args.out.display().to_string(),
+            "format": log.format,
+            "channels": log.channels.len(),
+            "topics": summary.topics,
+            "messages": summary.messages,
+            "warnings": summary.warnings,
+        }));
+    }
+    println!(
+        "wrote {}: {} topics, {} messages from {} channels of a {} log",
+        args.out.display(),
+        summary.topics,
+        summary.messages,
+        log.channels.len(),
+        log.format
+    );
+    for w in &summary.warnings {
+        println!("warning: {w}");
+    }
+    Ok(())
+}
+
 fn estimators(json: bool) -> Result<()> {
     let infos: Vec<_> = sysid_plugins::estimators()
         .iter()
@@ -238,6 +294,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Channels(a) => channels(a),
         Command::Fit(a) => fit(a),
+        Command::Convert(a) => convert(a),
         Command::Estimators { json } => estimators(*json),
     };
     match result {

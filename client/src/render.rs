@@ -142,7 +142,7 @@ pub fn fit_table(r: &FitReport) -> String {
         Model::TransferFunction(tf) => {
             let _ = writeln!(s, "model: transfer function, delay {} s", num(tf.delay));
             for n in &tf.num {
-                let _ = writeln!(s, "  num = {}", vec_str(&n));
+                let _ = writeln!(s, "  num = {}", vec_str(n));
             }
             let _ = writeln!(s, "  den = {}", vec_str(&tf.den));
         }

@@ -245,7 +245,7 @@ fn estimators_lists_every_registered_method() {
         .iter()
         .map(|e| e["id"].as_str().unwrap())
         .collect();
-    for id in ["arx", "armax", "lse"] {
+    for id in ["arx", "armax", "lse", "cia", "freq"] {
         assert!(ids.contains(&id), "{ids:?}");
     }
 }

@@ -20,6 +20,7 @@ pub fn decoders() -> Vec<Box<dyn Decoder>> {
     vec![
         sysid_format_ulog::decoder(),
         sysid_format_dataflash::decoder(),
+        sysid_format_mcap::decoder(),
         sysid_format_csv::decoder(),
     ]
 }
@@ -29,6 +30,7 @@ pub fn estimators() -> Vec<Box<dyn Estimator>> {
     let mut all = Vec::new();
     all.extend(sysid_polynomial::estimators());
     all.extend(sysid_lse::estimators());
+    all.extend(sysid_cia::estimators());
     all.extend(sysid_frequency::estimators());
     all
 }
@@ -109,6 +111,51 @@ fn pick<'a>(
                 ),
             )
         }),
+    }
+}
+
+/// Message encoding of [`convert_to_mcap`].
+pub use sysid_format_mcap::Encoding as McapEncoding;
+
+/// Writes `log` as an MCAP file at `out`: written to a temporary name beside it and renamed,
+/// so an interrupted conversion never leaves a half file under the final name.
+pub fn convert_to_mcap(
+    log: &FlightLog,
+    out: &Path,
+    encoding: McapEncoding,
+) -> Result<sysid_format_mcap::WriteSummary> {
+    let dir = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = out
+        .file_name()
+        .ok_or_else(|| Error::arg("OUT", format!("`{}` is not a file name", out.display())))?;
+    if out.is_dir() {
+        return Err(Error::arg(
+            "OUT",
+            format!(
+                "`{}` is a directory; give a file name such as flight.mcap",
+                out.display()
+            ),
+        ));
+    }
+    let tmp = dir.join(format!(".{}.partial", name.to_string_lossy()));
+    let file = File::create(&tmp)
+        .map_err(|e| Error::arg("OUT", format!("cannot create `{}`: {e}", tmp.display())))?;
+    let result = sysid_format_mcap::write_mcap(log, std::io::BufWriter::new(file), encoding);
+    match result {
+        Ok(summary) => {
+            std::fs::rename(&tmp, out).map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                Error::arg("OUT", format!("cannot write `{}`: {e}", out.display()))
+            })?;
+            Ok(summary)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
     }
 }
 
