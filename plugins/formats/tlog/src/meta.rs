@@ -1,0 +1,147 @@
+//! Names for the numbers MAVLink metadata carries: flight modes, severities, firmware versions,
+//! and the wall-clock time of a tlog timestamp.
+
+/// `MAV_AUTOPILOT_ARDUPILOTMEGA`.
+pub(crate) const AUTOPILOT_ARDUPILOT: u8 = 3;
+/// `MAV_AUTOPILOT_INVALID`: a component that is not a flight controller.
+pub(crate) const AUTOPILOT_INVALID: u8 = 8;
+/// `MAV_AUTOPILOT_PX4`.
+pub(crate) const AUTOPILOT_PX4: u8 = 12;
+/// `MAV_TYPE_GCS`.
+pub(crate) const TYPE_GCS: u8 = 6;
+
+/// The `MAV_TYPE`s ArduCopter reports (pymavlink's `AP_MAV_TYPE_MODE_MAP` gives them the
+/// copter modes): quad, coaxial, heli, hexa, octo, tri, dodeca, deca.
+pub(crate) fn is_copter_type(mav_type: u8) -> bool {
+    matches!(mav_type, 2 | 3 | 4 | 13 | 14 | 15 | 29 | 35)
+}
+
+/// ArduCopter flight-mode names by number (ArduCopter `mode.h`, `Mode::Number`).
+pub(crate) fn copter_mode_name(n: u32) -> Option<&'static str> {
+    Some(match n {
+        0 => "STABILIZE",
+        1 => "ACRO",
+        2 => "ALT_HOLD",
+        3 => "AUTO",
+        4 => "GUIDED",
+        5 => "LOITER",
+        6 => "RTL",
+        7 => "CIRCLE",
+        9 => "LAND",
+        11 => "DRIFT",
+        13 => "SPORT",
+        14 => "FLIP",
+        15 => "AUTOTUNE",
+        16 => "POSHOLD",
+        17 => "BRAKE",
+        18 => "THROW",
+        19 => "AVOID_ADSB",
+        20 => "GUIDED_NOGPS",
+        21 => "SMART_RTL",
+        22 => "FLOWHOLD",
+        23 => "FOLLOW",
+        24 => "ZIGZAG",
+        25 => "SYSTEMID",
+        26 => "AUTOROTATE",
+        27 => "AUTO_RTL",
+        28 => "TURTLE",
+        _ => return None,
+    })
+}
+
+/// `MAV_SEVERITY` names without the prefix; the number as text beyond them.
+pub(crate) fn severity_name(s: u8) -> String {
+    let name = match s {
+        0 => "EMERGENCY",
+        1 => "ALERT",
+        2 => "CRITICAL",
+        3 => "ERROR",
+        4 => "WARNING",
+        5 => "NOTICE",
+        6 => "INFO",
+        7 => "DEBUG",
+        other => return other.to_string(),
+    };
+    name.to_string()
+}
+
+/// `AUTOPILOT_VERSION.flight_sw_version` as `major.minor.patch (type)`: MAVLink packs it as
+/// bytes major, minor, patch, `FIRMWARE_VERSION_TYPE` from the most significant down.
+pub(crate) fn sw_version(v: u32) -> String {
+    let [major, minor, patch, kind] = v.to_be_bytes();
+    let kind = match kind {
+        0 => "dev".to_string(),
+        64 => "alpha".to_string(),
+        128 => "beta".to_string(),
+        192 => "rc".to_string(),
+        255 => "official".to_string(),
+        other => format!("type {other}"),
+    };
+    format!("{major}.{minor}.{patch} ({kind})")
+}
+
+/// RFC 3339 UTC with microseconds, e.g. `2024-05-01T12:00:00.000000Z`, of µs since the epoch.
+pub(crate) fn rfc3339_us(us: u64) -> String {
+    let secs = us / 1_000_000;
+    let frac = us % 1_000_000;
+    let days = (secs / 86_400) as i64;
+    let in_day = secs % 86_400;
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{frac:06}Z",
+        in_day / 3600,
+        in_day / 60 % 60,
+        in_day % 60
+    )
+}
+
+/// Proleptic Gregorian date of a day count from 1970-01-01 (H. Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, i64, i64) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+/// Upper-case hex of `bytes` with trailing zero bytes dropped; `None` when all are zero.
+pub(crate) fn hex_id(bytes: &[u8]) -> Option<String> {
+    let end = bytes.iter().rposition(|&b| b != 0)? + 1;
+    Some(bytes[..end].iter().map(|b| format!("{b:02X}")).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rfc3339_matches_known_instants() {
+        assert_eq!(rfc3339_us(0), "1970-01-01T00:00:00.000000Z");
+        // `date -u -d @1714564800.123456 +%FT%T.%6NZ`
+        assert_eq!(
+            rfc3339_us(1_714_564_800_123_456),
+            "2024-05-01T12:00:00.123456Z"
+        );
+        assert_eq!(
+            rfc3339_us(951_782_400_000_000),
+            "2000-02-29T00:00:00.000000Z"
+        );
+    }
+
+    #[test]
+    fn firmware_version_bytes_read_major_first() {
+        assert_eq!(sw_version(0x0406_02FF), "4.6.2 (official)");
+        assert_eq!(sw_version(0x0105_0040), "1.5.0 (alpha)");
+    }
+
+    #[test]
+    fn hex_id_drops_trailing_zeros_and_refuses_all_zero() {
+        assert_eq!(hex_id(&[0x00, 0x47, 0x2B, 0, 0]).as_deref(), Some("00472B"));
+        assert_eq!(hex_id(&[0; 18]), None);
+    }
+}
