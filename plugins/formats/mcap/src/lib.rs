@@ -16,13 +16,16 @@
 //! # Reading
 //!
 //! Detection is by content: the file starts with the magic bytes `89 4D 43 41 50 30 0D 0A`.
-//! When the file has a summary with chunk indexes, chunks are visited through the index
-//! (in file order); a damaged chunk is skipped with a warning and the others
-//! still decode. Without a summary, when the summary is damaged, or when its statistics count
-//! messages outside the indexed chunks, the data section is read from the start; damage there
-//! (a truncated file, a length pointing past the end) ends the reading with a warning that
-//! names the byte offset, keeping every message before it — also the messages of a chunk cut
-//! short. A file with nothing decodable before the damage is an error naming the offset.
+//! When the file has a summary with chunk indexes, chunks are visited through the index (in
+//! file order); a damaged chunk, or an index entry overlapping another chunk, is skipped with a
+//! warning and the other chunks still decode. Without a summary, when the summary is damaged
+//! (framing or CRC), or when its statistics count messages outside the indexed chunks
+//! (without statistics the index is trusted), the data section is read from the start; damage
+//! there (a truncated file, a length pointing past the end) ends the reading with a warning
+//! that names the byte offset, keeping every message before it, also the messages of a chunk
+//! cut short. A file with nothing decodable before the damage is an error naming the offset.
+//! A message that does not decode (a CDR payload shorter than its schema, a sequence longer
+//! than the bytes left, invalid JSON) is skipped and counted in a warning per topic.
 //!
 //! | MCAP | FlightLog |
 //! |---|---|
@@ -36,13 +39,19 @@
 //! | metadata record `name` | `metadata.info["mcap.metadata.name.key"]` |
 //! | first `log_time` when it is after 2000-01-01 as ns since the epoch | `metadata.start_time` (µs since the epoch) |
 //!
+//! Channels come in MCAP channel-id order, fields in the order first met (JSON keys sorted).
+//! The `header.stamp` fields are channels too. [`sysid_core::DecodeOptions`] has nothing that
+//! applies to MCAP; [`McapOptions`] (through [`decoder_with`]) chooses the time source.
+//!
 //! Samples of a channel are sorted by time where the file has them out of order, and a sample
 //! repeating the previous time stamp is dropped (warned): channels have strictly increasing
-//! times. Two fields with the same full name (a JSON key `a.b` next to an object `a` with key
+//! times. So a source log whose channels repeat time stamps (the DataFlash decoder warns about
+//! such records) comes back from a round trip without the repeats. Two fields with the same full name (a JSON key `a.b` next to an object `a` with key
 //! `b`) get `#2` appended, with a warning.
 //!
-//! Memory: the file's bytes, one decompressed chunk at a time (refused above 64 times the file
-//! size, at least 16 MiB), and the samples, which are capped at 16 per byte of file plus 4 Mi
+//! Memory: the file's bytes, one decompressed chunk at a time (all chunks together may
+//! decompress to at most 64 times the file size, at least 16 MiB; a chunk beyond that is
+//! refused with a warning), and the samples, which are capped at 16 per byte of file plus 4 Mi
 //! (16 bytes each; [`McapOptions::max_samples`] sets another cap); a file needing more stops
 //! decoding there with a warning.
 //!
@@ -60,6 +69,9 @@
 //! are zstd-compressed. `log_time = round(t * 1e9)` ns; when a log has times before 0, every
 //! time is shifted by the same whole number of nanoseconds so the earliest is 0 (other tools
 //! see the shifted times; this decoder shifts back).
+//!
+//! Every channel of a topic is written in every message, zeros included (protobuf writers
+//! usually omit them), so values keep their exact bits.
 //!
 //! Round trip: decoding a file this crate wrote gives the original channel names exactly
 //! (fields with dots or brackets included), in the original order, with units, values equal

@@ -113,7 +113,7 @@ pub fn compile(
         index: HashMap::new(),
         messages: Vec::new(),
     };
-    let root = c.add(&root);
+    let root = c.add(&root, 0);
     if let Some(names) = top_names {
         for f in &mut c.messages[root].fields {
             if let Some(n) = names.get(&f.number) {
@@ -133,7 +133,9 @@ struct Compiler {
 }
 
 impl Compiler {
-    fn add(&mut self, m: &MessageDescriptor) -> usize {
+    /// Compiles `m` at nesting `depth`; deeper than payloads may nest, message fields are read
+    /// past as bytes, which also bounds this recursion on a crafted chain of types.
+    fn add(&mut self, m: &MessageDescriptor, depth: usize) -> usize {
         if let Some(i) = self.index.get(m.full_name()) {
             return *i;
         }
@@ -161,7 +163,8 @@ impl Compiler {
                 Kind::Bytes => PKind::Bytes,
                 Kind::Enum(_) => PKind::Enum,
                 Kind::Message(_) if f.is_group() => PKind::Group,
-                Kind::Message(sub) => PKind::Message(self.add(&sub)),
+                Kind::Message(_) if depth >= MAX_DEPTH => PKind::Bytes,
+                Kind::Message(sub) => PKind::Message(self.add(&sub, depth + 1)),
             };
             let repeated = f.is_list() || f.is_map();
             fields.push(PField {
@@ -599,5 +602,58 @@ mod tests {
             e.0.contains("not a valid protobuf FileDescriptorSet"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_long_chain_of_message_types_compiles_without_deep_recursion() {
+        let n = 5000;
+        let message_type = (0..n)
+            .map(|i| DescriptorProto {
+                name: Some(format!("M{i}")),
+                field: if i + 1 < n {
+                    vec![
+                        field("v", 1, Type::Double, Label::Optional, None),
+                        field(
+                            "next",
+                            2,
+                            Type::Message,
+                            Label::Optional,
+                            Some(&format!(".c.M{}", i + 1)),
+                        ),
+                    ]
+                } else {
+                    vec![field("v", 1, Type::Double, Label::Optional, None)]
+                },
+                ..Default::default()
+            })
+            .collect();
+        let fds = prost_types::FileDescriptorSet {
+            file: vec![FileDescriptorProto {
+                name: Some("c.proto".into()),
+                package: Some("c".into()),
+                syntax: Some("proto3".into()),
+                message_type,
+                ..Default::default()
+            }],
+        }
+        .encode_to_vec();
+        let plan = compile("c.M0", &fds, None).unwrap();
+        assert_eq!(plan.messages.len(), MAX_DEPTH + 1);
+        // M0 { v: 1.5, next: M1 { v: 2.5 } }
+        let mut inner = vec![key(1, 1)];
+        inner.extend_from_slice(&2.5f64.to_le_bytes());
+        let mut p = vec![key(1, 1)];
+        p.extend_from_slice(&1.5f64.to_le_bytes());
+        p.extend_from_slice(&[key(2, 2), inner.len() as u8]);
+        p.extend_from_slice(&inner);
+        let mut tree = PathTree::new(false);
+        let mut out = Scratch::default();
+        decode(&plan, &p, &mut tree, &mut out, &mut Stack::default()).unwrap();
+        let got: Vec<(String, f64)> = out
+            .numbers
+            .iter()
+            .map(|(n, v)| (tree.node(*n).path.clone(), *v))
+            .collect();
+        assert_eq!(got, [("v".to_string(), 1.5), ("next.v".to_string(), 2.5)]);
     }
 }

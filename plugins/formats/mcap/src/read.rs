@@ -115,7 +115,7 @@ struct Summary {
 
 /// Reads the summary section, `Ok(None)` when the file has none (or no footer).
 fn read_summary(bytes: &[u8]) -> std::result::Result<Option<Summary>, String> {
-    let Some((start, _)) = records::footer(bytes) else {
+    let Some((start, crc)) = records::footer(bytes) else {
         return if bytes.ends_with(MAGIC) && bytes.len() > MAGIC.len() {
             Err("the file ends with the magic bytes but no footer record before them".into())
         } else {
@@ -131,6 +131,16 @@ fn read_summary(bytes: &[u8]) -> std::result::Result<Option<Summary>, String> {
             "the footer puts the summary at byte {start}, outside the file's data ({}..{end})",
             MAGIC.len()
         ));
+    }
+    if crc != 0 {
+        // The CRC covers the summary and the footer up to its own field.
+        let covered = &bytes[start as usize..end + records::PREFIX + 16];
+        let computed = crc32fast::hash(covered);
+        if computed != crc {
+            return Err(format!(
+                "its CRC does not match (stored {crc:08x}, computed {computed:08x})"
+            ));
+        }
     }
     let section = &bytes[..end];
     let mut s = Summary::default();
@@ -218,6 +228,7 @@ struct Out {
 
 struct Reading<'a> {
     bytes: &'a [u8],
+    /// Uncompressed chunk bytes still allowed, over the whole file.
     limit: usize,
     acc: ChannelAccumulator<'static>,
     topics: Vec<Topic>,
@@ -314,10 +325,23 @@ impl<'a> Reading<'a> {
         // File order: a channel's messages then arrive in the order they were written, even
         // when chunks of several channels overlap in time.
         chunks.sort_by_key(|c| c.chunk_start_offset);
+        let mut end = 0u64;
         for c in chunks {
             if self.out.stopped.is_some() {
                 break;
             }
+            // Chunks cannot overlap; an index that says so (or repeats a chunk) is damaged, and
+            // following it could decode the same bytes many times.
+            if c.chunk_start_offset < end {
+                self.chunk_damage = true;
+                self.warnings.push(format!(
+                    "the chunk index entry for byte {} overlaps the chunk before it (which ends \
+                     at byte {end}); it was skipped",
+                    c.chunk_start_offset
+                ));
+                continue;
+            }
+            end = c.chunk_start_offset.saturating_add(c.chunk_length);
             match record_at(bytes, c.chunk_start_offset, c.chunk_length, op::CHUNK) {
                 Ok(raw) => self.on_chunk(raw.offset, raw.body),
                 Err(e) => {
@@ -448,8 +472,13 @@ impl<'a> Reading<'a> {
         let start = head.data_start;
         let declared_end = (start as u64).saturating_add(head.compressed_size);
         let data = &body[start..body.len().min(declared_end.min(usize::MAX as u64) as usize)];
+        // One budget for all chunks: many small chunks that each decompress to the limit
+        // would otherwise cost time without bound.
         let unpacked = match records::unpack(&head, data, self.limit) {
-            Ok(u) => u,
+            Ok(u) => {
+                self.limit -= u.data.len().min(self.limit);
+                u
+            }
             Err(e) => {
                 self.chunk_damage = true;
                 self.warnings
@@ -805,7 +834,10 @@ impl Reading<'_> {
                 return Err(Error::decode(
                     FORMAT,
                     Some(offset as u64),
-                    format!("{reason}; nothing before it could be decoded"),
+                    format!(
+                        "{reason}; nothing before it could be decoded (check that the file was \
+                         copied completely)"
+                    ),
                 ));
             }
             self.warnings.push(format!(

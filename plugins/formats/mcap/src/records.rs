@@ -312,8 +312,8 @@ pub fn unpack<'a>(head: &ChunkHead, data: &'a [u8], limit: usize) -> Result<Unpa
     let size = head.uncompressed_size;
     if size > limit as u64 {
         return Err(format!(
-            "the chunk declares {size} uncompressed bytes, more than the limit of {limit} \
-             (64 times the file size, at least 16 MiB)"
+            "the chunk declares {size} uncompressed bytes, more than the {limit} bytes left of \
+             the limit for all chunks (64 times the file size, at least 16 MiB)"
         ));
     }
     let size = size as usize;
@@ -367,13 +367,13 @@ pub fn unpack<'a>(head: &ChunkHead, data: &'a [u8], limit: usize) -> Result<Unpa
     }
 }
 
-/// Limit on one chunk's uncompressed size: 64 times the file, at least 16 MiB.
+/// Limit on the uncompressed size of all chunks together: 64 times the file, at least 16 MiB.
 pub fn chunk_limit(file_len: usize) -> usize {
     file_len.saturating_mul(64).max(16 << 20)
 }
 
-/// The footer: (summary start, summary offset start), when the file ends with one.
-pub fn footer(bytes: &[u8]) -> Option<(u64, u64)> {
+/// The footer: (summary start, summary CRC), when the file ends with one.
+pub fn footer(bytes: &[u8]) -> Option<(u64, u32)> {
     let flen = PREFIX + 20;
     if bytes.len() < MAGIC.len() + flen + MAGIC.len() || !bytes.ends_with(MAGIC) {
         return None;
@@ -386,8 +386,8 @@ pub fn footer(bytes: &[u8]) -> Option<(u64, u64)> {
     let mut a = [0u8; 8];
     a.copy_from_slice(&raw.body[0..8]);
     let start = u64::from_le_bytes(a);
-    a.copy_from_slice(&raw.body[8..16]);
-    Some((start, u64::from_le_bytes(a)))
+    let crc = u32::from_le_bytes([raw.body[16], raw.body[17], raw.body[18], raw.body[19]]);
+    Some((start, crc))
 }
 
 /// Offset of the footer record in a file that ends with one.
@@ -452,6 +452,6 @@ mod tests {
             data_start: 0,
         };
         let e = unpack(&head, &[1, 2, 3], chunk_limit(100)).err().unwrap();
-        assert!(e.contains("more than the limit"), "{e}");
+        assert!(e.contains("more than the 16777216 bytes left"), "{e}");
     }
 }

@@ -87,6 +87,10 @@ fn unique(base: String, taken: &mut HashSet<String>) -> String {
 fn mcap_err(e: McapError) -> Error {
     match e {
         McapError::Io(io) => Error::Io(io),
+        McapError::TooManyChannels | McapError::TooManySchemas => Error::data(format!(
+            "cannot write MCAP: {e}; the log has too many topics (channel prefixes and time \
+             vectors) for one file"
+        )),
         other => Error::Internal(format!("the MCAP writer failed: {other}")),
     }
 }

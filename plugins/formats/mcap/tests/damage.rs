@@ -243,7 +243,7 @@ fn a_huge_declared_chunk_is_refused_and_the_other_chunks_still_decode() {
     assert_eq!(*v.last().unwrap(), 39.0);
     let w = log.warnings.join("\n");
     assert!(
-        w.contains("declares 4611686018427387904 uncompressed bytes, more than the limit"),
+        w.contains("declares 4611686018427387904 uncompressed bytes, more than the"),
         "{w}"
     );
 }
@@ -382,4 +382,114 @@ fn memory_stays_bounded_when_empty_messages_expand_to_many_implicit_zeros() {
     );
     let all = decode(&bytes).unwrap();
     assert_eq!(samples(&all), 300 * 4000);
+}
+
+#[test]
+fn unknown_and_private_records_are_read_past() {
+    let mut f = mcap::MAGIC.to_vec();
+    f.extend(header_record());
+    f.extend(record(0x80, b"private extension"));
+    f.extend(record(0x42, b"a future record type"));
+    // Channel 1: no schema, topic /j, json.
+    let mut ch = vec![1, 0, 0, 0];
+    for s in ["/j", "json"] {
+        ch.extend_from_slice(&(s.len() as u32).to_le_bytes());
+        ch.extend_from_slice(s.as_bytes());
+    }
+    ch.extend_from_slice(&0u32.to_le_bytes());
+    f.extend(record(0x04, &ch));
+    for k in 0..3u64 {
+        let mut m = vec![1, 0, 0, 0, 0, 0];
+        m.extend_from_slice(&(k * 1_000_000).to_le_bytes());
+        m.extend_from_slice(&(k * 1_000_000).to_le_bytes());
+        m.extend_from_slice(format!("{{\"v\": {k}}}").as_bytes());
+        f.extend(record(0x05, &m));
+        f.extend(record(0x99, &[]));
+    }
+    f.extend(record(0x0f, &[0; 4]));
+    let log = decode(&f).unwrap();
+    assert_eq!(log.channel("/j/v").unwrap().values, [0.0, 1.0, 2.0]);
+    assert_eq!(log.channel("/j/v").unwrap().time, [0.0, 0.001, 0.002]);
+    // No footer after the data end: every message was read, and the warning says so.
+    assert_eq!(log.warnings.len(), 1, "{:?}", log.warnings);
+    assert!(
+        log.warnings[0].contains("ends without its footer"),
+        "{:?}",
+        log.warnings
+    );
+}
+
+#[test]
+fn a_chunk_index_repeating_a_chunk_is_skipped_so_no_chunk_is_read_twice() {
+    let t = Topic {
+        topic: "/x",
+        encoding: "json",
+        schema: None,
+        messages: (0..40)
+            .map(|k| (k, format!("{{\"v\":{k}}}").into_bytes()))
+            .collect(),
+    };
+    let mut bytes = write(WriteOptions::new().chunk_size(Some(100)), &[t]);
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let first = summary.chunk_indexes[0].chunk_start_offset;
+    // Walk the summary section to the second chunk index record and point it at the first.
+    let len = bytes.len();
+    let start = u64::from_le_bytes(bytes[len - 28..len - 20].try_into().unwrap()) as usize;
+    let mut pos = start;
+    let mut seen = 0;
+    loop {
+        let opcode = bytes[pos];
+        let n = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        if opcode == 0x08 {
+            seen += 1;
+            if seen == 2 {
+                // chunk_start_offset follows message_start_time and message_end_time.
+                bytes[pos + 9 + 16..pos + 9 + 24].copy_from_slice(&first.to_le_bytes());
+                // Clear the summary CRC (0 means none), or the summary is refused as damaged.
+                bytes[len - 12..len - 8].fill(0);
+                break;
+            }
+        }
+        pos += 9 + n;
+    }
+    let log = decode(&bytes).unwrap();
+    let v = &log.channel("/x/v").unwrap().values;
+    assert!(v.len() < 40, "{}", v.len());
+    assert!(
+        log.warnings
+            .iter()
+            .any(|w| w.contains("overlaps the chunk before it")),
+        "{:?}",
+        log.warnings
+    );
+    assert!(
+        !log.warnings
+            .iter()
+            .any(|w| w.contains("repeated the time stamp"))
+    );
+}
+
+#[test]
+fn a_summary_failing_its_crc_is_not_trusted() {
+    let t = Topic {
+        topic: "/x",
+        encoding: "json",
+        schema: None,
+        messages: (0..10)
+            .map(|k| (k, format!("{{\"v\":{k}}}").into_bytes()))
+            .collect(),
+    };
+    let mut bytes = write(WriteOptions::new(), &[t]);
+    let len = bytes.len();
+    let start = u64::from_le_bytes(bytes[len - 28..len - 20].try_into().unwrap()) as usize;
+    bytes[start + 20] ^= 0x55;
+    let log = decode(&bytes).unwrap();
+    assert_eq!(log.channel("/x/v").unwrap().len(), 10);
+    assert!(
+        log.warnings
+            .iter()
+            .any(|w| w.contains("the summary section is damaged (its CRC does not match")),
+        "{:?}",
+        log.warnings
+    );
 }
