@@ -58,7 +58,8 @@
 //! # Writing
 //!
 //! [`write_mcap`] groups channels into topics by the part of the name before the last `/`
-//! (`IMU[0]/GyrX` -> topic `IMU[0]`, field `GyrX`; a name without `/` goes to topic `/`).
+//! (`IMU[0]/GyrX` -> topic `IMU[0]`, field `GyrX`; names without `/`, and names like `/x`,
+//! go to topic `/`).
 //! Channels of one topic with the same time vector become one message per time stamp;
 //! channels of that topic with a different time vector go to a second topic `IMU[0]#2` (then
 //! `#3`, ...). One MCAP channel per topic, with a schema: a `jsonschema`
@@ -76,7 +77,8 @@
 //! Round trip: decoding a file this crate wrote gives the original channel names exactly
 //! (fields with dots or brackets included), in the original order, with units, values equal
 //! bit for bit (protobuf) or as f64 (JSON), and times within 1 ns. The channel metadata keys
-//! `sysid.prefix` (the name prefix, which differs from the topic for `#2` topics),
+//! `sysid.prefix` (the name up to and including its last `/`, which need not match the topic:
+//! `IMU[0]/` for topic `IMU[0]#2`; decoded names are this prefix followed by the field),
 //! `sysid.fields` (the raw field names in field-number order) and `sysid.units` carry what
 //! MCAP has no place for; metadata records `sysid.log` (source format, vehicle, start time,
 //! time offset), `sysid.info`, `sysid.parameters`, `sysid.modes`, `sysid.messages` and

@@ -179,6 +179,8 @@ struct Topic {
     id: u16,
     topic: String,
     prefix: String,
+    /// Written by sysid: names are `prefix + path` exactly.
+    sysid: bool,
     codec: Codec,
     tree: PathTree,
     log_topic: bool,
@@ -559,11 +561,11 @@ impl<'a> Reading<'a> {
 
 impl Out {
     fn topic_for(&mut self, channel: &Arc<mcap::Channel<'static>>) -> Topic {
-        let prefix = channel
-            .metadata
-            .get(keys::PREFIX)
-            .cloned()
-            .unwrap_or_else(|| channel.topic.clone());
+        // A sysid file gives the exact name prefix, `/` included; others get `topic/`.
+        let (prefix, sysid) = match channel.metadata.get(keys::PREFIX) {
+            Some(p) => (p.clone(), true),
+            None => (channel.topic.clone(), false),
+        };
         let sysid_fields: Option<Vec<String>> = channel
             .metadata
             .get(keys::FIELDS)
@@ -617,6 +619,7 @@ impl Out {
             id: channel.id,
             topic: channel.topic.clone(),
             prefix,
+            sysid,
             codec,
             tree: PathTree::new(log_topic),
             log_topic,
@@ -651,7 +654,11 @@ impl Out {
             return c;
         }
         let path = topic.tree.node(node).path.clone();
-        let mut name = channel_name(&topic.prefix, &path);
+        let mut name = if topic.sysid {
+            format!("{}{path}", topic.prefix)
+        } else {
+            channel_name(&topic.prefix, &path)
+        };
         if self.names.contains_key(&name) {
             let mut k = 2;
             while self.names.contains_key(&format!("{name}#{k}")) {

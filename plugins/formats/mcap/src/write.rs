@@ -43,9 +43,11 @@ struct Group<'a> {
     times: Vec<u64>,
 }
 
+/// (prefix including its trailing `/`, field): `IMU[0]/GyrX` -> (`IMU[0]/`, `GyrX`), `/x` ->
+/// (`/`, `x`), `u1` -> (``, `u1`). Prefix + field is the name again, whatever it holds.
 fn split_name(name: &str) -> (&str, &str) {
     match name.rfind('/') {
-        Some(i) => (&name[..i], &name[i + 1..]),
+        Some(i) => (&name[..=i], &name[i + 1..]),
         None => ("", name),
     }
 }
@@ -156,7 +158,11 @@ pub fn write_mcap<W: Write + Seek>(
         }
         let n = prefix_count.entry(prefix).or_insert(0);
         *n += 1;
-        let base = if prefix.is_empty() { "/" } else { prefix };
+        // The topic is the prefix without its `/`; `/` when that leaves nothing.
+        let base = match prefix.strip_suffix('/').unwrap_or(prefix) {
+            "" => "/",
+            b => b,
+        };
         let mut topic = if *n == 1 {
             base.to_string()
         } else {

@@ -194,3 +194,19 @@ fn reading_through_the_summary_and_reading_linearly_agree() {
         assert_eq!(indexed.metadata, linear.metadata, "{name}");
     }
 }
+
+#[test]
+fn a_decoded_ros_bag_rewritten_as_protobuf_mcap_decodes_to_the_same_channels() {
+    let log = decode(&real("rosbag2_cdr_test_0.mcap")).unwrap();
+    for encoding in [
+        sysid_format_mcap::Encoding::Protobuf,
+        sysid_format_mcap::Encoding::Json,
+    ] {
+        let mut out = std::io::Cursor::new(Vec::new());
+        sysid_format_mcap::write_mcap(&log, &mut out, encoding).unwrap();
+        let back = decode(&out.into_inner()).unwrap();
+        // Epoch times survive exactly: the writer rounds only the fraction to nanoseconds.
+        assert_eq!(back.channels, log.channels);
+        assert_eq!(back.metadata, log.metadata);
+    }
+}

@@ -92,6 +92,8 @@ fn synthetic() -> FlightLog {
                 slow_t.iter().map(|t| -t).collect(),
             ),
             channel("u1", None, slow_t.clone(), vec![1.0; 20]),
+            channel("/x", None, slow_t.clone(), vec![2.0; 20]),
+            channel("odd/", None, slow_t.clone(), vec![3.0; 20]),
             channel("EMPTY/x", None, vec![], vec![]),
             channel("neg/t", Some("s"), neg_t.clone(), neg_t.clone()),
             channel("a/b/c", None, vec![0.5, 1.5], vec![1.0, 2.0]),
@@ -143,9 +145,9 @@ fn protobuf_round_trip_gives_back_names_bits_and_times_within_a_nanosecond() {
     assert!(decoded.warnings.is_empty(), "{:?}", decoded.warnings);
     assert_round_trip(&log, &decoded, true);
     // Topics: IMU[0] (GyrX, GyrY), RCOU, IMU[0]#2 (Temp), vehicle_angular_velocity[0], /
-    // (u1), EMPTY, neg, a/b.
-    assert_eq!(summary.topics, 8);
-    assert_eq!(summary.messages, 500 + 8 + 20 + 20 + 20 + 4 + 2);
+    // (u1), /#2 (/x), odd, EMPTY, neg, a/b.
+    assert_eq!(summary.topics, 10);
+    assert_eq!(summary.messages, 500 + 8 + 20 + 20 + 20 + 20 + 20 + 4 + 2);
     assert_eq!(summary.warnings.len(), 2, "{:?}", summary.warnings);
     assert!(summary.warnings[0].contains("shifted by 1500000000 ns"));
 }
@@ -181,12 +183,14 @@ fn topics_with_two_time_vectors_are_split_and_named_with_a_suffix() {
         topics,
         [
             "/",
+            "/#2",
             "EMPTY",
             "IMU[0]",
             "IMU[0]#2",
             "RCOU",
             "a/b",
             "neg",
+            "odd",
             "vehicle_angular_velocity[0]"
         ]
     );
@@ -195,7 +199,7 @@ fn topics_with_two_time_vectors_are_split_and_named_with_a_suffix() {
         .values()
         .find(|c| c.topic == "IMU[0]#2")
         .unwrap();
-    assert_eq!(imu2.metadata["sysid.prefix"], "IMU[0]");
+    assert_eq!(imu2.metadata["sysid.prefix"], "IMU[0]/");
     assert_eq!(imu2.metadata["sysid.fields"], r#"["Temp"]"#);
     assert_eq!(imu2.metadata["sysid.units"], r#"{"Temp":"degC"}"#);
     assert_eq!(imu2.message_encoding, "json");
