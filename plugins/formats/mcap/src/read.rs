@@ -929,7 +929,7 @@ impl Reading<'_> {
                 metadata.start_time = Some((t / 1000).to_string());
             }
         }
-        let to_s = |ns: i64| ns_to_s(i128::from(ns) - offset_ns);
+        let to_s = |ns: i64| ns_to_s(i128::from(ns).saturating_sub(offset_ns));
         for l in std::mem::take(&mut self.out.logs) {
             metadata.messages.push(LogMessage {
                 time: to_s(l.ns),

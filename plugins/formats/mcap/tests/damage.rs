@@ -117,7 +117,7 @@ fn flipping_any_byte_of_a_real_bag_never_panics() {
 }
 
 #[test]
-fn flipping_any_byte_of_a_written_protobuf_file_never_panics() {
+fn flipping_any_byte_of_a_small_chunked_json_file_never_panics() {
     let t = Topic {
         topic: "/x",
         encoding: "json",
@@ -492,4 +492,44 @@ fn a_summary_failing_its_crc_is_not_trusted() {
         "{:?}",
         log.warnings
     );
+}
+
+#[test]
+fn flipping_any_byte_of_a_sysid_written_file_never_panics() {
+    use sysid_core::{Channel, FlightLog};
+    let t: Vec<f64> = (0..10).map(|k| -0.5 + k as f64 * 0.1).collect();
+    let log = FlightLog {
+        format: "test".into(),
+        channels: vec![
+            Channel {
+                name: "A/x".into(),
+                unit: Some("m".into()),
+                time: t.clone(),
+                values: t.clone(),
+            },
+            Channel {
+                name: "B/y[0]".into(),
+                unit: None,
+                time: t[..5].to_vec(),
+                values: vec![1.0; 5],
+            },
+        ],
+        ..FlightLog::default()
+    };
+    for enc in [
+        sysid_format_mcap::Encoding::Protobuf,
+        sysid_format_mcap::Encoding::Json,
+    ] {
+        let mut out = std::io::Cursor::new(Vec::new());
+        sysid_format_mcap::write_mcap(&log, &mut out, enc).unwrap();
+        let bytes = out.into_inner();
+        let back = decode(&bytes).unwrap();
+        assert_eq!(back.channels.len(), 2);
+        assert_eq!(back.channels[1].values, log.channels[1].values);
+        for i in 0..bytes.len() {
+            let mut b = bytes.clone();
+            b[i] ^= 0xff;
+            let _ = decode(&b);
+        }
+    }
 }
