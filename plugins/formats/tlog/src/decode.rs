@@ -477,12 +477,20 @@ pub(crate) fn decode(reader: &mut dyn Read) -> Result<DecodedTlog> {
                 let record = &w[..f.total];
                 let class = st.classify(&f, record);
                 if let Some(start) = scanning {
-                    if let Class::Good(_) = class {
-                        st.skipped_bytes += at - start;
-                        scanning = None;
-                    } else {
-                        src.consume(1);
-                        continue;
+                    match class {
+                        Class::Good(_) => {
+                            st.skipped_bytes += at - start;
+                            scanning = None;
+                        }
+                        Class::BadCrc => {
+                            st.bad_crc.add(at);
+                            src.consume(1);
+                            continue;
+                        }
+                        Class::Unknown => {
+                            src.consume(1);
+                            continue;
+                        }
                     }
                 }
                 match class {
@@ -511,7 +519,16 @@ pub(crate) fn decode(reader: &mut dyn Read) -> Result<DecodedTlog> {
                 }
             }
             Head::Short(need) => {
-                // `fill` asked for a whole record, so the input ends here.
+                // `fill` asked for a whole record, so the input ends here. A good record
+                // further on means this one's length byte is damaged, not the file cut.
+                if good_record_follows(&st, &w[1..]) {
+                    if scanning.is_none() {
+                        st.stretches.add(at);
+                        scanning = Some(at);
+                    }
+                    src.consume(1);
+                    continue;
+                }
                 if let Some(start) = scanning.take() {
                     st.skipped_bytes += at - start;
                 }
@@ -531,6 +548,14 @@ pub(crate) fn decode(reader: &mut dyn Read) -> Result<DecodedTlog> {
         st.skipped_bytes += src.offset() - start;
     }
     finish(st)
+}
+
+/// True when a record of a known message with a good CRC starts somewhere in `w`.
+fn good_record_follows(st: &State, w: &[u8]) -> bool {
+    (0..w.len()).any(|i| match frame::head(&w[i..]) {
+        Head::Frame(f) => matches!(st.classify(&f, &w[i..i + f.total]), Class::Good(_)),
+        _ => false,
+    })
 }
 
 /// An unknown message id can be stepped over by its length when its timestamp is near the last
@@ -617,15 +642,20 @@ fn finish(st: State) -> Result<DecodedTlog> {
     }
 
     let vehicle = pick_vehicle(&st.sources);
-    if let Some(v) = vehicle
-        && st.sources[v].autopilot_heartbeat.is_none()
-        && st.sources.len() > 1
-    {
-        warnings.push(format!(
-            "no HEARTBEAT from an autopilot: the source with the most messages (system {} \
-             component {}) is taken as the vehicle",
-            st.sources[v].sysid, st.sources[v].compid
-        ));
+    match vehicle {
+        Some(v) if st.sources[v].autopilot_heartbeat.is_none() && st.sources.len() > 1 => {
+            warnings.push(format!(
+                "no HEARTBEAT from an autopilot: the source with the most messages (system {} \
+                 component {}) is taken as the vehicle",
+                st.sources[v].sysid, st.sources[v].compid
+            ));
+        }
+        None => warnings.push(
+            "no vehicle: every source's HEARTBEAT says it is a ground station or a component \
+             that is not an autopilot, so every channel carries its [sysid:compid]"
+                .to_string(),
+        ),
+        Some(_) => {}
     }
 
     let mut channels = Vec::new();
@@ -721,7 +751,8 @@ fn finish(st: State) -> Result<DecodedTlog> {
 }
 
 /// The first source whose HEARTBEAT says it is an autopilot; failing that, the source with the
-/// most messages.
+/// most messages among those that sent no HEARTBEAT saying they are not one (a ground station,
+/// a gimbal); `None` when every source is such a component.
 fn pick_vehicle(sources: &[SourceState]) -> Option<usize> {
     sources
         .iter()
@@ -733,6 +764,7 @@ fn pick_vehicle(sources: &[SourceState]) -> Option<usize> {
             sources
                 .iter()
                 .enumerate()
+                .filter(|(_, s)| s.heartbeat_payload.is_none())
                 .max_by_key(|(i, s)| (s.messages, std::cmp::Reverse(*i)))
                 .map(|(i, _)| i)
         })
