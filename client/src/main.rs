@@ -51,6 +51,9 @@ struct FileArgs {
     /// CSV without a header: column names, comma separated (e.g. u,y).
     #[arg(long, value_delimiter = ',')]
     columns: Option<Vec<String>>,
+    /// MCAP: time ROS messages by their `header.stamp` instead of the record's log time.
+    #[arg(long)]
+    header_stamp: bool,
 }
 
 #[derive(Args)]
@@ -167,6 +170,7 @@ fn decode_options(f: &FileArgs, ts: Option<f64>) -> DecodeOptions {
         time_column: f.time_column.clone(),
         columns: f.columns.clone(),
         sample_time: ts,
+        header_stamp: f.header_stamp,
     }
 }
 

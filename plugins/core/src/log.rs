@@ -203,6 +203,9 @@ pub struct DecodeOptions {
     pub columns: Option<Vec<String>>,
     /// Sample time (s) for a file without a time column.
     pub sample_time: Option<f64>,
+    /// Time messages by their own `header.stamp` instead of the log's record time, where the
+    /// format has both (MCAP with ROS 2 messages).
+    pub header_stamp: bool,
 }
 
 /// A decoder plugin: turns the bytes of one log format into a [`FlightLog`].

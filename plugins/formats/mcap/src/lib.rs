@@ -186,9 +186,16 @@ impl Decoder for McapDecoder {
         head.starts_with(records::MAGIC)
     }
 
-    fn decode(&self, reader: &mut dyn Read, _options: &DecodeOptions) -> Result<FlightLog> {
+    fn decode(&self, reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         let mut bytes = Vec::new();
         reader.read_to_end(&mut bytes).map_err(Error::Io)?;
+        if options.header_stamp {
+            let opts = McapOptions {
+                time_source: TimeSource::HeaderStamp,
+                ..self.options.clone()
+            };
+            return read::decode(&bytes, &opts);
+        }
         self.decode_bytes(&bytes)
     }
 }
