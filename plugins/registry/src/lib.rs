@@ -21,6 +21,9 @@ pub fn decoders() -> Vec<Box<dyn Decoder>> {
         sysid_format_ulog::decoder(),
         sysid_format_dataflash::decoder(),
         sysid_format_mcap::decoder(),
+        // No magic bytes: recognised by the structure of its first records, so after the
+        // formats that have magic and before CSV.
+        sysid_format_tlog::decoder(),
         sysid_format_csv::decoder(),
     ]
 }
