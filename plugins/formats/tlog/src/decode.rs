@@ -127,6 +127,8 @@ struct SourceState {
     params: BTreeMap<String, (f32, u8)>,
     /// The last AUTOPILOT_VERSION payload.
     autopilot_version: Option<Vec<u8>>,
+    /// Group index + 1 by compiled message index, 0 for none yet.
+    groups: Vec<u32>,
 }
 
 struct Text {
@@ -187,6 +189,9 @@ enum Class {
 /// The compiled layouts of every message of the dialect, built once per process.
 struct Dialect {
     compiled: Vec<Compiled>,
+    /// Compiled index + 1 by message id below 2^16 (every id the dialect has today), 0 for none.
+    by_id: Vec<u16>,
+    /// Ids from 2^16 up.
     index: IdMap<u32, usize>,
 }
 
@@ -195,11 +200,18 @@ fn dialect() -> &'static Dialect {
     DIALECT.get_or_init(|| {
         let mut d = Dialect {
             compiled: Vec::new(),
+            by_id: vec![0; 1 << 16],
             index: IdMap::default(),
         };
         for &id in MavMessage::all_ids() {
             if let Some(l) = Layout::of(id) {
-                d.index.insert(id, d.compiled.len());
+                let i = d.compiled.len();
+                match (usize::try_from(id), u16::try_from(i + 1)) {
+                    (Ok(slot), Ok(v)) if slot < d.by_id.len() => d.by_id[slot] = v,
+                    _ => {
+                        d.index.insert(id, i);
+                    }
+                }
                 d.compiled.push(Compiled::new(l));
             }
         }
@@ -208,19 +220,30 @@ fn dialect() -> &'static Dialect {
 }
 
 /// The compiled layout of `msgid`, `None` for an id the dialect does not define.
+#[inline]
 pub(crate) fn compiled_index(msgid: u32) -> Option<usize> {
-    dialect().index.get(&msgid).copied()
+    let d = dialect();
+    match d.by_id.get(msgid as usize) {
+        Some(&v) => usize::from(v).checked_sub(1),
+        None => d.index.get(&msgid).copied(),
+    }
+}
+
+/// The CRC extra byte of `msgid`, `None` for an id the dialect does not define.
+pub(crate) fn crc_extra(msgid: u32) -> Option<u8> {
+    compiled_index(msgid).map(|c| dialect().compiled[c].layout.crc_extra)
 }
 
 struct State {
     compiled: &'static [Compiled],
     groups: Vec<Group>,
-    group_of: IdMap<u64, usize>,
-    last_group: Option<(u64, usize)>,
     sources: Vec<SourceState>,
-    source_of: IdMap<u16, usize>,
+    /// Source index + 1 by `sysid << 8 | compid`, 0 for none yet.
+    source_of: Vec<u32>,
     texts: Vec<Text>,
-    counts: BTreeMap<u32, u64>,
+    /// Good frames by compiled index.
+    counts: Vec<u64>,
+    unknown_counts: BTreeMap<u32, u64>,
     origin: Option<u64>,
     last_ts: Option<u64>,
     last_time: f64,
@@ -241,12 +264,11 @@ impl State {
         State {
             compiled: &dialect().compiled,
             groups: Vec::new(),
-            group_of: IdMap::default(),
-            last_group: None,
             sources: Vec::new(),
-            source_of: IdMap::default(),
+            source_of: vec![0; 1 << 16],
             texts: Vec::new(),
-            counts: BTreeMap::new(),
+            counts: vec![0; dialect().compiled.len()],
+            unknown_counts: BTreeMap::new(),
             origin: None,
             last_ts: None,
             last_time: 0.0,
@@ -276,9 +298,10 @@ impl State {
         }
     }
 
+    #[inline]
     fn source_index(&mut self, sysid: u8, compid: u8) -> usize {
-        let key = u16::from_be_bytes([sysid, compid]);
-        if let Some(&i) = self.source_of.get(&key) {
+        let key = usize::from(u16::from_be_bytes([sysid, compid]));
+        if let Some(i) = (self.source_of[key] as usize).checked_sub(1) {
             return i;
         }
         self.sources.push(SourceState {
@@ -292,9 +315,10 @@ impl State {
             modes: Vec::new(),
             params: BTreeMap::new(),
             autopilot_version: None,
+            groups: vec![0; self.compiled.len()],
         });
         let i = self.sources.len() - 1;
-        self.source_of.insert(key, i);
+        self.source_of[key] = (i + 1) as u32;
         i
     }
 
@@ -311,7 +335,7 @@ impl State {
         } else {
             self.v1 += 1;
         }
-        *self.counts.entry(f.msgid).or_insert(0) += 1;
+        self.counts[c] += 1;
 
         let len = self.compiled[c].layout.len;
         let n = f.payload_len.min(len);
@@ -333,27 +357,19 @@ impl State {
         if comp.metadata_only || comp.columns.is_empty() {
             return;
         }
-        let key = (source as u64) << 32 | u64::from(f.msgid);
-        let g = match self.last_group {
-            Some((k, g)) if k == key => g,
-            _ => {
-                let g = match self.group_of.get(&key) {
-                    Some(&g) => g,
-                    None => {
-                        self.groups.push(Group {
-                            source,
-                            compiled: c,
-                            time: Vec::new(),
-                            values: vec![Vec::new(); comp.columns.len()],
-                            last_ts: 0,
-                            not_increasing: 0,
-                        });
-                        let g = self.groups.len() - 1;
-                        self.group_of.insert(key, g);
-                        g
-                    }
-                };
-                self.last_group = Some((key, g));
+        let g = match (self.sources[source].groups[c] as usize).checked_sub(1) {
+            Some(g) => g,
+            None => {
+                self.groups.push(Group {
+                    source,
+                    compiled: c,
+                    time: Vec::new(),
+                    values: vec![Vec::new(); comp.columns.len()],
+                    last_ts: 0,
+                    not_increasing: 0,
+                });
+                let g = self.groups.len() - 1;
+                self.sources[source].groups[c] = (g + 1) as u32;
                 g
             }
         };
@@ -508,7 +524,7 @@ pub(crate) fn decode(reader: &mut dyn Read) -> Result<DecodedTlog> {
                         if unknown_is_plausible(&f, w, st.last_ts) {
                             st.unknown.add(at);
                             st.unknown_ids.insert(f.msgid);
-                            *st.counts.entry(f.msgid).or_insert(0) += 1;
+                            *st.unknown_counts.entry(f.msgid).or_insert(0) += 1;
                             src.consume(f.total);
                         } else {
                             st.stretches.add(at);
@@ -713,12 +729,14 @@ fn finish(st: State) -> Result<DecodedTlog> {
     let message_counts = st
         .counts
         .iter()
-        .map(|(&id, &n)| {
-            let name = MavMessage::default_message_from_id(id)
-                .map(|m| m.message_name().to_string())
-                .unwrap_or_else(|| format!("UNKNOWN_{id}"));
-            (name, n)
-        })
+        .enumerate()
+        .filter(|(_, n)| **n > 0)
+        .map(|(c, &n)| (st.compiled[c].layout.name.to_string(), n))
+        .chain(
+            st.unknown_counts
+                .iter()
+                .map(|(id, &n)| (format!("UNKNOWN_{id}"), n)),
+        )
         .collect();
     let sources = st
         .sources

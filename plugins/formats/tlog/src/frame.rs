@@ -1,9 +1,6 @@
 //! One tlog record: an 8-byte big-endian timestamp (µs since the Unix epoch) and a MAVLink 1 or
 //! 2 frame, checked for structure here and for its CRC against the dialect.
 
-use mavlink::Message;
-use mavlink::dialects::ardupilotmega::MavMessage;
-
 /// Bytes of the timestamp before each frame.
 pub(crate) const TS_LEN: usize = 8;
 /// MAVLink 1 start byte.
@@ -49,7 +46,7 @@ impl Frame {
         let end = self.payload_at + self.payload_len;
         match (record.get(TS_LEN + 1..end), record.get(end..end + 2)) {
             (Some(covered), Some(&[lo, hi])) => {
-                mavlink::calculate_crc(covered, crc_extra) == u16::from_le_bytes([lo, hi])
+                crate::crc::frame_crc(covered, crc_extra) == u16::from_le_bytes([lo, hi])
             }
             _ => false,
         }
@@ -169,17 +166,15 @@ fn prefix_value(w: &[u8]) -> u64 {
         .fold(0u64, |acc, &b| (acc << 8) | u64::from(b))
 }
 
-/// True when `w` starts with a record of a known message whose CRC matches, or of an unknown
-/// id (no CRC to check). Used by sniffing only: the decoder checks CRCs against its layouts.
+/// The record at the start of `w` when it is one of a known message whose CRC matches
+/// (`true`), or of an unknown id (`false`: no CRC to check). Sniffing uses it.
 pub(crate) fn check(w: &[u8]) -> Option<(Frame, bool)> {
     let Head::Frame(f) = head(w) else {
         return None;
     };
-    if MavMessage::all_ids().binary_search(&f.msgid).is_ok() {
-        f.crc_ok(w, MavMessage::extra_crc(f.msgid))
-            .then_some((f, true))
-    } else {
-        Some((f, false))
+    match crate::decode::crc_extra(f.msgid) {
+        Some(extra) => f.crc_ok(w, extra).then_some((f, true)),
+        None => Some((f, false)),
     }
 }
 

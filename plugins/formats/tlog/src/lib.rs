@@ -99,6 +99,7 @@
 //! structs, because the typed decode refuses a whole message whose enum field holds a value
 //! newer than the crate's XML, where pymavlink (and this decoder) keep the number.
 
+mod crc;
 mod decode;
 mod frame;
 mod layout;
