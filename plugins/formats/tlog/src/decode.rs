@@ -127,7 +127,8 @@ struct SourceState {
     params: BTreeMap<String, (f32, u8)>,
     /// The last AUTOPILOT_VERSION payload.
     autopilot_version: Option<Vec<u8>>,
-    /// Group index + 1 by compiled message index, 0 for none yet.
+    /// Group index + 1 by compiled message index, 0 for none yet; grown on demand, so a source
+    /// costs memory for the message types it sent.
     groups: Vec<u32>,
 }
 
@@ -246,7 +247,8 @@ struct State {
     unknown_counts: BTreeMap<u32, u64>,
     origin: Option<u64>,
     last_ts: Option<u64>,
-    last_time: f64,
+    /// Latest record time (s): where the last mode segment ends.
+    end_time: f64,
     records: u64,
     v1: u64,
     v2: u64,
@@ -271,7 +273,7 @@ impl State {
             unknown_counts: BTreeMap::new(),
             origin: None,
             last_ts: None,
-            last_time: 0.0,
+            end_time: f64::NEG_INFINITY,
             records: 0,
             v1: 0,
             v2: 0,
@@ -315,7 +317,7 @@ impl State {
             modes: Vec::new(),
             params: BTreeMap::new(),
             autopilot_version: None,
-            groups: vec![0; self.compiled.len()],
+            groups: Vec::new(),
         });
         let i = self.sources.len() - 1;
         self.source_of[key] = (i + 1) as u32;
@@ -327,7 +329,7 @@ impl State {
     fn take(&mut self, f: &Frame, record: &[u8], c: usize) {
         let origin = *self.origin.get_or_insert(f.ts);
         let time = (f.ts as i64 - origin as i64) as f64 / 1e6;
-        self.last_time = time;
+        self.end_time = self.end_time.max(time);
         self.last_ts = Some(f.ts);
         self.records += 1;
         if f.v2 {
@@ -357,7 +359,11 @@ impl State {
         if comp.metadata_only || comp.columns.is_empty() {
             return;
         }
-        let g = match (self.sources[source].groups[c] as usize).checked_sub(1) {
+        let slots = &mut self.sources[source].groups;
+        if slots.len() <= c {
+            slots.resize(c + 1, 0);
+        }
+        let g = match (slots[c] as usize).checked_sub(1) {
             Some(g) => g,
             None => {
                 self.groups.push(Group {
@@ -722,7 +728,7 @@ fn finish(st: State) -> Result<DecodedTlog> {
         vehicle,
         &st.texts,
         st.origin,
-        st.last_time,
+        st.end_time,
         st.v1,
         st.v2,
     );

@@ -4,8 +4,8 @@
 //! QGroundControl, MAVProxy) save, into a [`sysid_core::FlightLog`], implementing
 //! [`sysid_core::Decoder`] with id `tlog`. Frames are decoded against the `mavlink` crate's
 //! `ardupilotmega` dialect (which includes `common`). It reads through a fixed 64 KiB buffer,
-//! so memory is that buffer, one record (at most 288 bytes) and the decoded channels; nothing
-//! is allocated from a length the file states. It agrees with pymavlink's
+//! so memory is that buffer, one record (at most 288 bytes), two 64 Ki-entry look-up tables
+//! and the decoded channels; nothing is allocated from a length the file states. It agrees with pymavlink's
 //! `mavutil.mavlink_connection` on message counts, field sums, parameters, texts and modes of
 //! the reference tlog (`tests/pymavlink_agreement.rs`).
 //!
@@ -49,10 +49,13 @@
 //!   which go to metadata.
 //! - **Several systems or components.** The *vehicle* is the source (system id, component id)
 //!   of the first HEARTBEAT whose `autopilot` is not `MAV_AUTOPILOT_INVALID` and whose `type`
-//!   is not `MAV_TYPE_GCS`; without one, the source with the most messages (with a warning).
-//!   The vehicle's messages are `MESSAGE/field`; every other source's (ground station, gimbal,
-//!   companion computer, a second vehicle) are kept as `MESSAGE[sysid:compid]/field`, e.g.
-//!   `RC_CHANNELS_OVERRIDE[255:190]/chan1_raw`.
+//!   is not `MAV_TYPE_GCS`; without one, the source with the most messages among those that
+//!   sent no HEARTBEAT at all (with a warning); a source whose HEARTBEAT says it is a ground
+//!   station or a non-autopilot component is never the vehicle. The vehicle's messages are
+//!   `MESSAGE/field`; every other source's (ground station, gimbal, companion computer, a
+//!   second vehicle) are kept as `MESSAGE[sysid:compid]/field`, e.g.
+//!   `RC_CHANNELS_OVERRIDE[255:190]/chan1_raw`. (The brackets hold a source, not an instance
+//!   number, so `FlightLog::channel`'s `[0]` fallback does not apply to them.)
 //!
 //! # Metadata
 //!
@@ -85,7 +88,8 @@
 //!   timestamp is within three days of the last good one and a record follows; otherwise it
 //!   counts as damage and is scanned past;
 //! - a record cut off by the end of the input ends decoding with a warning; everything before
-//!   it is kept.
+//!   it is kept. When a good record still follows inside the claimed length, the length byte
+//!   was damaged instead: the bytes are skipped as damage and decoding goes on.
 //!
 //! Each kind is one warning with its count and first byte offset. When no record at all could
 //! be decoded the damage is an error. The decoder never panics on input (fuzzed, see `fuzz/`).
