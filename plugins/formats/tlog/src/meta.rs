@@ -16,37 +16,9 @@ pub(crate) fn is_copter_type(mav_type: u8) -> bool {
     matches!(mav_type, 2 | 3 | 4 | 13 | 14 | 15 | 29 | 35)
 }
 
-/// ArduCopter flight-mode names by number (ArduCopter `mode.h`, `Mode::Number`).
+/// ArduCopter flight-mode names by number (shared with the DataFlash decoder).
 pub(crate) fn copter_mode_name(n: u32) -> Option<&'static str> {
-    Some(match n {
-        0 => "STABILIZE",
-        1 => "ACRO",
-        2 => "ALT_HOLD",
-        3 => "AUTO",
-        4 => "GUIDED",
-        5 => "LOITER",
-        6 => "RTL",
-        7 => "CIRCLE",
-        9 => "LAND",
-        11 => "DRIFT",
-        13 => "SPORT",
-        14 => "FLIP",
-        15 => "AUTOTUNE",
-        16 => "POSHOLD",
-        17 => "BRAKE",
-        18 => "THROW",
-        19 => "AVOID_ADSB",
-        20 => "GUIDED_NOGPS",
-        21 => "SMART_RTL",
-        22 => "FLOWHOLD",
-        23 => "FOLLOW",
-        24 => "ZIGZAG",
-        25 => "SYSTEMID",
-        26 => "AUTOROTATE",
-        27 => "AUTO_RTL",
-        28 => "TURTLE",
-        _ => return None,
-    })
+    sysid_core::modes::arducopter_mode_name(i64::from(n))
 }
 
 /// `MAV_SEVERITY` names without the prefix; the number as text beyond them.
