@@ -12,6 +12,10 @@
 //!  t=time.time(); m=mavutil.mavlink_connection('/tmp/bench.tlog'); n=0
 //!  while m.recv_msg() is not None: n+=1
 //!  print(n, time.time()-t)"` (with `MAVLINK20=1` in the environment).
+//!
+//! Measured 2026-12-13 on the shared 2-core machine: 119.5 MB in 626 ms (182 MiB/s, all 96
+//! channels built); pymavlink 2.4.50 reads the same 2 577 600 messages in 69.1 s (1.7 MB/s),
+//! about 110 times slower and without building channels.
 
 #![allow(clippy::unwrap_used)]
 

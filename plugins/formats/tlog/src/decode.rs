@@ -77,7 +77,7 @@ impl Compiled {
     fn bytes<'p>(&self, p: &'p [u8], name: &str) -> &'p [u8] {
         self.layout
             .field(name)
-            .and_then(|f| p.get(f.offset..f.offset + f_size(f.kind)))
+            .and_then(|f| p.get(f.offset..f.offset + f.kind.size()))
             .unwrap_or(&[])
     }
 
@@ -89,14 +89,6 @@ impl Compiled {
             },
             None => String::new(),
         }
-    }
-}
-
-fn f_size(kind: Kind) -> usize {
-    match kind {
-        Kind::Num(p) => p.size(),
-        Kind::Array(p, n) => p.size() * n,
-        Kind::Text(n) => n,
     }
 }
 

@@ -121,7 +121,8 @@ pub(crate) enum Kind {
 }
 
 impl Kind {
-    fn size(self) -> usize {
+    /// Bytes the field takes in the payload.
+    pub(crate) fn size(self) -> usize {
         match self {
             Kind::Num(p) => p.size(),
             Kind::Array(p, n) => p.size() * n,
