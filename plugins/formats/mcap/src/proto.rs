@@ -98,11 +98,44 @@ pub fn compile(
     descriptor_set: &[u8],
     top_names: Option<&HashMap<u32, String>>,
 ) -> Result<Plan, SchemaError> {
-    let pool = DescriptorPool::decode(descriptor_set).map_err(|e| {
-        SchemaError(format!(
-            "the schema is not a valid protobuf FileDescriptorSet: {e}"
-        ))
-    })?;
+    // prost-reflect 0.16.5 panics (index out of bounds while labelling its error) on a file
+    // whose `syntax` is neither proto2 nor proto3, e.g. `editions`: refuse those first. Found by
+    // the `mcap` fuzz target.
+    let fds = <prost_types::FileDescriptorSet as prost::Message>::decode(descriptor_set).map_err(
+        |e| {
+            SchemaError(format!(
+                "the schema is not a valid protobuf FileDescriptorSet: {e}"
+            ))
+        },
+    )?;
+    for file in &fds.file {
+        if let Some(syntax) = file.syntax.as_deref()
+            && syntax != "proto2"
+            && syntax != "proto3"
+        {
+            return Err(SchemaError(format!(
+                "file `{}` has syntax `{syntax}`; only proto2 and proto3 schemas are supported",
+                file.name.as_deref().unwrap_or("?")
+            )));
+        }
+    }
+    // Any other panic inside the descriptor builder on hostile input must not take the
+    // decoder (or a server worker) down: turn it into a schema error.
+    let built = std::panic::catch_unwind(|| DescriptorPool::from_file_descriptor_set(fds));
+    let pool = match built {
+        Ok(Ok(pool)) => pool,
+        Ok(Err(e)) => {
+            return Err(SchemaError(format!(
+                "the schema is not a valid protobuf FileDescriptorSet: {e}"
+            )));
+        }
+        Err(_) => {
+            return Err(SchemaError(
+                "the schema is not a valid protobuf FileDescriptorSet (its descriptors are                  inconsistent)"
+                    .to_string(),
+            ));
+        }
+    };
     let root = pool.get_message_by_name(name).ok_or_else(|| {
         SchemaError(format!(
             "the FileDescriptorSet has no message `{name}` (the schema name must be the \

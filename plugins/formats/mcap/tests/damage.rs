@@ -533,3 +533,44 @@ fn flipping_any_byte_of_a_sysid_written_file_never_panics() {
         }
     }
 }
+
+#[test]
+fn a_protobuf_schema_with_an_unknown_syntax_skips_its_topic_instead_of_panicking() {
+    use prost::Message;
+    // prost-reflect 0.16.5 panicked on these (error.rs:782, index out of bounds) while
+    // labelling its UnknownSyntax error; `editions` is what protoc writes for edition files.
+    // Found by `cargo fuzz run mcap`.
+    for syntax in ["x", "editions", ""] {
+        let fds = prost_types::FileDescriptorSet {
+            file: vec![prost_types::FileDescriptorProto {
+                name: Some("a.proto".into()),
+                syntax: Some(syntax.into()),
+                message_type: vec![prost_types::DescriptorProto {
+                    name: Some("M".into()),
+                    ..Default::default()
+                }],
+                ..Default::default()
+            }],
+        }
+        .encode_to_vec();
+        let t = Topic {
+            topic: "/t",
+            encoding: "protobuf",
+            schema: Some(("M", "protobuf", fds)),
+            messages: vec![(1, Vec::new())],
+        };
+        let log = decode(&write(WriteOptions::new(), &[t])).unwrap();
+        assert!(
+            log.channels.is_empty(),
+            "syntax {syntax:?}: {:?}",
+            log.channels
+        );
+        assert!(
+            log.warnings
+                .iter()
+                .any(|w| w.contains("/t") && w.contains(&format!("syntax `{syntax}`"))),
+            "syntax {syntax:?}: {:?}",
+            log.warnings
+        );
+    }
+}
