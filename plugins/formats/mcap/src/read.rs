@@ -964,11 +964,24 @@ impl Reading<'_> {
             let (unsorted, d) = make_strictly_increasing(&mut b.ns, &mut b.values);
             reordered += usize::from(unsorted);
             dropped += d;
+            // Distinct nanosecond stamps far from zero (epoch times) can round to one f64
+            // second value: keep times strictly increasing after the conversion too.
+            let mut time: Vec<f64> = Vec::with_capacity(b.ns.len());
+            let mut values = Vec::with_capacity(b.values.len());
+            for (&n, &v) in b.ns.iter().zip(&b.values) {
+                let t = to_s(n);
+                if time.last().is_none_or(|&last| t > last) {
+                    time.push(t);
+                    values.push(v);
+                } else {
+                    dropped += 1;
+                }
+            }
             channels.push(Channel {
                 name: b.name,
                 unit: b.unit,
-                time: b.ns.iter().map(|&n| to_s(n)).collect(),
-                values: b.values,
+                time,
+                values,
             });
         }
         if reordered > 0 {

@@ -574,3 +574,31 @@ fn a_protobuf_schema_with_an_unknown_syntax_skips_its_topic_instead_of_panicking
         );
     }
 }
+
+#[test]
+fn nanosecond_stamps_that_round_to_one_second_value_keep_times_strictly_increasing() {
+    // At epoch times an f64 second holds about 240 ns: these two stamps 1 ns apart become one
+    // time. Found by `cargo fuzz run mcap`.
+    let t0 = 1_586_406_456_863_382_600u64;
+    let t = Topic {
+        topic: "/x",
+        encoding: "json",
+        schema: None,
+        messages: vec![
+            (t0, b"{\"v\":1}".to_vec()),
+            (t0 + 1, b"{\"v\":2}".to_vec()),
+            (t0 + 1_000_000, b"{\"v\":3}".to_vec()),
+        ],
+    };
+    let log = decode(&write(WriteOptions::new(), &[t])).unwrap();
+    let c = &log.channels[0];
+    assert_eq!(c.values, vec![1.0, 3.0]);
+    assert!(c.time.windows(2).all(|w| w[0] < w[1]), "{:?}", c.time);
+    assert!(
+        log.warnings
+            .iter()
+            .any(|w| w.contains("repeated the time stamp")),
+        "{:?}",
+        log.warnings
+    );
+}
