@@ -23,6 +23,7 @@ pub mod poles;
 pub mod report;
 pub mod signal;
 pub mod sim;
+pub mod time;
 
 pub use dataset::{Dataset, DatasetSpec, Detrend, Interp, Window};
 pub use error::{Error, ErrorKind, Result};

@@ -96,19 +96,7 @@ pub(crate) fn iso_utc(unix: f64) -> Option<String> {
     ))
 }
 
-/// Proleptic Gregorian date of a day count from 1970-01-01 (H. Hinnant's algorithm).
-fn civil_from_days(z: i64) -> (i64, i64, i64) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    (y, m, d)
-}
+use sysid_core::time::civil_from_days;
 
 /// The unit of a value that still carries its FMTU multiplier, as pymavlink's
 /// `DFFormat.set_mult_ids` writes it: an SI prefix where one fits (`cm`, `µs`), else
