@@ -1,5 +1,21 @@
-//! `sysid-server`: log storage, the job queue, versioned models and fleet tracking over gRPC
-//! and HTTP.
+//! `sysid-server`: stores flight logs, runs the estimator plugins on them as durable jobs,
+//! keeps every identified model as a numbered version with its metrics, and serves it all over
+//! gRPC (`sysid.v1`, with health and reflection) and HTTP/JSON (`/api/v1`, with an OpenAPI
+//! document) on one address.
 //!
-//! Placeholder: the server arrives with the server issue. It will be a library that takes a
-//! listener, with a thin `sysid-server` binary.
+//! The server is a library: [`serve`] takes a bound listener, so tests start it on port 0.
+//! The binary `sysid-server` only parses the command line. This crate holds no numerical or
+//! format code: jobs run the same `sysid-plugins` registries as the CLI.
+
+pub mod app;
+pub mod auth;
+pub mod blobs;
+pub mod config;
+pub mod error;
+pub mod metrics;
+pub mod store;
+pub mod worker;
+
+pub use app::App;
+pub use config::Config;
+pub use error::{ApiError, ApiResult, Code};

@@ -1,0 +1,3 @@
+//! `sysid-server`: the command line of the server (skeleton).
+
+fn main() {}
