@@ -3,12 +3,15 @@
 //!
 //! (Skeleton: the logs helper replaces the stubs.)
 
+use std::sync::Arc;
+
 use bytes::Bytes;
 use futures::Stream;
 
 use super::{App, pb, unimplemented};
 use crate::auth::Principal;
 use crate::error::ApiResult;
+use sysid_core::FlightLog;
 
 impl App {
     /// Stores an uploaded log: `meta` first, then the byte chunks in order.
@@ -69,5 +72,12 @@ impl App {
     ) -> ApiResult<pb::DeleteLogResponse> {
         let _ = (p, req);
         Err(unimplemented("DeleteLog"))
+    }
+
+    /// The decoded log `log_id` of fleet `fleet_id` (from a cache when recently used), for
+    /// job validation, fits and channel data. `NotFound` naming `log_id` when absent.
+    pub async fn load_log(&self, fleet_id: i64, log_id: &str) -> ApiResult<Arc<FlightLog>> {
+        let _ = (fleet_id, log_id);
+        Err(unimplemented("load_log"))
     }
 }

@@ -72,4 +72,11 @@ impl App {
         let _ = (p, req);
         Err(unimplemented("ExportModel"))
     }
+
+    /// The stored model `model_id` of fleet `fleet_id` as the API message (the jobs worker
+    /// calls this after committing a model, to broadcast it).
+    pub async fn model_by_id(&self, fleet_id: i64, model_id: &str) -> ApiResult<pb::Model> {
+        let _ = (fleet_id, model_id);
+        Err(unimplemented("model_by_id"))
+    }
 }

@@ -1,0 +1,1 @@
+//! `sysid-export`: model export (placeholder).

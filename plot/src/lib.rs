@@ -1,0 +1,1 @@
+//! `sysid-plot`: SVG plots of fit reports (placeholder).
