@@ -25,7 +25,7 @@ pub mod signal;
 pub mod sim;
 pub mod time;
 
-pub use dataset::{Dataset, DatasetSpec, Detrend, Interp, Window};
+pub use dataset::{Dataset, DatasetSpec, Detrend, Interp, Segment, Window};
 pub use error::{Error, ErrorKind, Result};
 pub use estimator::{Estimator, EstimatorInfo, FitContext};
 pub use expr::ChannelExpr;
