@@ -18,6 +18,10 @@
 //!   leave it are refused). It stops when the accepted step is below `tol` relative, when no
 //!   damping finds a decrease of V (the minimum to rounding), or after `max_iter` steps.
 //!   Standard errors: `sigma^2 (psi^T psi)^-1` at the optimum.
+//!
+//! A dataset in several segments (split at gaps) is fitted on the rows `k0..N_s-1` of every
+//! segment `s`: the residual recursion, the ELS residual lags and the `1/C` filters of the
+//! gradient restart from zero at the start of each segment, as they do at `k0` of one record.
 
 use sysid_core::{
     Dataset, Diagnostics, Error, FitContext, FittedModel, Model, Parameter, Polynomial, Result,
@@ -286,17 +290,26 @@ fn innovations(
     let n = data.len();
     let c = &theta[d - orders.nc..];
     out.resize(n, 0.0);
-    out[..k0].fill(0.0);
     let (y, u) = (&data.output, &data.inputs);
-    orders::regression_residuals(orders, k0..n, theta, y, u, None, out);
-    for k in k0..n {
-        let mut v = out[k];
-        for (i, ci) in c.iter().enumerate() {
-            v -= ci * out[k - 1 - i];
-        }
-        out[k] = v;
+    for seg in data.segments() {
+        // The recursion starts afresh in every segment: its history is zero, as at k0.
+        out[seg.start..(seg.start + k0).min(seg.end())].fill(0.0);
     }
-    out[k0..].iter().map(|e| e * e).sum()
+    let rows = orders::regression_rows(data, k0);
+    for r in &rows {
+        orders::regression_residuals(orders, r.clone(), theta, y, u, None, out);
+        for k in r.clone() {
+            let mut v = out[k];
+            for (i, ci) in c.iter().enumerate() {
+                v -= ci * out[k - 1 - i];
+            }
+            out[k] = v;
+        }
+    }
+    rows.iter()
+        .flat_map(|r| out[r.clone()].iter())
+        .map(|e| e * e)
+        .sum()
 }
 
 /// True when every zero of `C = [1, c..]` lies strictly inside the unit circle.
@@ -348,7 +361,6 @@ fn gradient_regression(
     let nc = orders.nc;
     let c = &theta[d - nc..];
     let y = &data.output;
-    let n = y.len();
     // Source signal and lag of every column.
     let mut sources: Vec<(&[f64], usize)> = Vec::with_capacity(d);
     for i in 1..=orders.na {
@@ -366,7 +378,32 @@ fn gradient_regression(
     let mut ls = LeastSquares::new(d);
     let mut bufs = vec![vec![0.0; nc + block]; d];
     let mut norms = vec![0.0; d];
-    let mut start = k0;
+    for rows in orders::regression_rows(data, k0) {
+        // Zero filter state at the start of every segment.
+        for buf in &mut bufs {
+            buf[..nc].fill(0.0);
+        }
+        gradient_rows(&sources, c, rows, e, block, &mut bufs, &mut norms, &mut ls);
+    }
+    (ls, norms.into_iter().map(f64::sqrt).collect())
+}
+
+/// The Gauss-Newton rows `rows` of one segment, `block` at a time, continuing the filter state
+/// in `bufs` (each `nc + block` long).
+#[allow(clippy::too_many_arguments)]
+fn gradient_rows(
+    sources: &[(&[f64], usize)],
+    c: &[f64],
+    rows: std::ops::Range<usize>,
+    e: &[f64],
+    block: usize,
+    bufs: &mut [Vec<f64>],
+    norms: &mut [f64],
+    ls: &mut LeastSquares,
+) {
+    let nc = c.len();
+    let n = rows.end;
+    let mut start = rows.start;
     while start < n {
         let len = block.min(n - start);
         for (j, (src, lag)) in sources.iter().enumerate() {
@@ -383,12 +420,11 @@ fn gradient_regression(
         }
         let cols: Vec<&[f64]> = bufs.iter().map(|b| &b[nc..nc + len]).collect();
         ls.push_columns(&cols, &e[start..start + len]);
-        for buf in &mut bufs {
+        for buf in bufs.iter_mut() {
             buf.copy_within(len..len + nc, 0);
         }
         start += len;
     }
-    (ls, norms.into_iter().map(f64::sqrt).collect())
 }
 
 struct Els {
@@ -426,11 +462,14 @@ impl Armax {
         }
         let orders = &p.orders;
         orders::require_excited_inputs(orders, data)?;
-        orders.require_samples(data.len())?;
+        orders.require_rows(data)?;
         let names = &data.input_names;
         let fail = |e| orders::ls_error(e, orders, names);
         let k0 = orders.k0();
-        let rows = data.len() - k0;
+        let rows: usize = orders::regression_rows(data, k0)
+            .iter()
+            .map(|r| r.len())
+            .sum();
         let mut warnings = Vec::new();
 
         let els = self.els(data, ctx)?;
@@ -515,6 +554,7 @@ impl Armax {
         let mut theta_prev = arx.theta.clone();
         theta_prev.resize(d, 0.0);
         let n = y.len();
+        let seg_rows = orders::regression_rows(data, k0);
         // xi^(i-1), computed during pass i just ahead of the rows that use its lags (one sweep
         // over the signals per pass), and xi^(i-2) that it is computed from.
         let mut xi = vec![0.0; n];
@@ -531,18 +571,22 @@ impl Armax {
             ctx.check()?;
             ctx.progress(share * it as f64 / p.max_iter as f64, "armax: els");
             let mut ls = LeastSquares::new(d);
-            let mut start = k0;
-            while start < n {
-                let rows = start..(start + ELS_CHUNK).min(n);
-                if it == 1 {
-                    let r = rows.clone();
-                    orders::regression_residuals(&arx_orders, r, &arx.theta, y, u, None, &mut xi);
-                } else {
-                    let (r, prev) = (rows.clone(), Some(xi_prev.as_slice()));
-                    orders::regression_residuals(orders, r, &theta_prev, y, u, prev, &mut xi);
+            // xi stays zero on every segment's first k0 samples: the residual lags restart
+            // in each segment.
+            for seg_rows in &seg_rows {
+                let (mut start, n) = (seg_rows.start, seg_rows.end);
+                while start < n {
+                    let rows = start..(start + ELS_CHUNK).min(n);
+                    if it == 1 {
+                        let (r, th) = (rows.clone(), &arx.theta);
+                        orders::regression_residuals(&arx_orders, r, th, y, u, None, &mut xi);
+                    } else {
+                        let (r, prev) = (rows.clone(), Some(xi_prev.as_slice()));
+                        orders::regression_residuals(orders, r, &theta_prev, y, u, prev, &mut xi);
+                    }
+                    orders::push_regression(&mut ls, orders, rows.clone(), y, u, Some(&xi), y);
+                    start = rows.end;
                 }
-                orders::push_regression(&mut ls, orders, rows.clone(), y, u, Some(&xi), y);
-                start = rows.end;
             }
             let sol = ls
                 .finish()

@@ -6,7 +6,9 @@
 //! ```
 //!
 //! solved on the rows `k = k0..N-1` by a streamed QR factorisation ([`sysid_linalg`]); standard
-//! errors are `sqrt(diag(sigma^2 (R^T R)^-1))`, `sigma^2 = SSE / (rows - d)`.
+//! errors are `sqrt(diag(sigma^2 (R^T R)^-1))`, `sigma^2 = SSE / (rows - d)`. A dataset in
+//! several segments (split at gaps) contributes the rows `k0..N_s-1` of every segment `s`: no
+//! regressor mixes samples of two segments.
 
 use serde::Serialize;
 use sysid_core::{
@@ -287,22 +289,24 @@ pub struct FittedArx {
     pub order_search: Option<(Criterion, Vec<OrderCandidate>)>,
 }
 
-/// Solves one ARX regression on the rows `k0..N` (internal signs).
+/// Solves one ARX regression on the rows `k0..N` of every segment (internal signs).
 pub(crate) fn solve_arx(
     orders: &Orders,
     k0: usize,
     data: &Dataset,
 ) -> std::result::Result<LsSolution, sysid_linalg::LinalgError> {
     let mut ls = LeastSquares::new(orders.n_params());
-    orders::push_regression(
-        &mut ls,
-        orders,
-        k0..data.len(),
-        &data.output,
-        &data.inputs,
-        None,
-        &data.output,
-    );
+    for rows in orders::regression_rows(data, k0) {
+        orders::push_regression(
+            &mut ls,
+            orders,
+            rows,
+            &data.output,
+            &data.inputs,
+            None,
+            &data.output,
+        );
+    }
     ls.finish()
 }
 
@@ -337,7 +341,7 @@ impl Arx {
             }
         };
         orders::require_excited_inputs(&orders, data)?;
-        orders.require_samples(data.len())?;
+        orders.require_rows(data)?;
         ctx.check()?;
         ctx.progress(0.9, "arx: least squares");
         let mut solution = solve_arx(&orders, orders.k0(), data)
@@ -372,13 +376,16 @@ fn search_orders(
         nc: 0,
     };
     orders::require_excited_inputs(&largest, data)?;
-    largest.require_samples(data.len()).map_err(|e| {
+    largest.require_rows(data).map_err(|e| {
         Error::data(format!(
             "{e} (orders=auto fits every candidate on the rows of the largest one)"
         ))
     })?;
     let k0 = largest.k0();
-    let rows = data.len() - k0;
+    let rows: usize = orders::regression_rows(data, k0)
+        .iter()
+        .map(|r| r.len())
+        .sum();
     let total = search.candidates();
     let mut table = Vec::with_capacity(total);
     let mut best: Option<(f64, Orders)> = None;

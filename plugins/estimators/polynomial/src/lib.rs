@@ -52,6 +52,11 @@
 //! samples needed), a regressor that is numerically a combination of the others (named, e.g.
 //! `b2[u]`). Fits check the cancellation flag between iterations and candidates.
 //!
+//! Segments: a dataset split at gaps ([`sysid_core::Dataset::segments`]) is fitted as separate
+//! experiments of one model: the rows are `k0..N_s-1` of every segment `s`, so no regressor
+//! holds samples of two segments, and the ARMAX residual recursion and `1/C` filters restart
+//! in every segment. With one segment nothing changes.
+//!
 //! What it is not: no recursive (online) estimation, no output-error or Box-Jenkins models,
 //! no multi-output models, no offset term (detrend the dataset instead).
 
@@ -59,6 +64,9 @@ pub mod adapter;
 pub mod armax;
 pub mod arx;
 pub mod orders;
+
+#[cfg(test)]
+mod segment_tests;
 
 use sysid_core::Estimator;
 

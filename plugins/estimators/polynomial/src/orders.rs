@@ -171,6 +171,30 @@ impl Orders {
         Ok(())
     }
 
+    /// Refuses data whose regression rows are too few for the orders. With several segments
+    /// (a dataset split at gaps) every segment spends its own first `k0` samples on history.
+    pub(crate) fn require_rows(&self, data: &Dataset) -> Result<()> {
+        if data.segments().len() <= 1 {
+            return self.require_samples(data.len());
+        }
+        let rows = regression_rows(data, self.k0())
+            .iter()
+            .map(|r| r.len())
+            .sum::<usize>();
+        if rows <= self.n_params() {
+            return Err(Error::data(format!(
+                "{} segments give {rows} regression rows (each segment spends its first {} \
+                 samples on history), too few for the {} parameters of {}; use longer \
+                 segments or lower orders",
+                data.segments().len(),
+                self.k0(),
+                self.n_params(),
+                self.describe()
+            )));
+        }
+        Ok(())
+    }
+
     /// `na=2 nb=1 nk=3` style description for messages.
     pub(crate) fn describe(&self) -> String {
         let list = |v: &[usize]| {
@@ -234,6 +258,12 @@ pub(crate) fn require_excited_inputs(orders: &Orders, data: &Dataset) -> Result<
         }
     }
     Ok(())
+}
+
+/// The regression rows of a model needing `k0` samples of history: every segment's rows from
+/// its own `k0`-th on, so that no lag reaches into another segment (`k0..N` for one segment).
+pub(crate) fn regression_rows(data: &Dataset, k0: usize) -> Vec<Range<usize>> {
+    data.rows_with_history(k0)
 }
 
 /// Pushes the rows `rows` (all `>= k0`) of the regression `[y lags, u lags, e lags] ->
