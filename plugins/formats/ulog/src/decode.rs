@@ -6,6 +6,7 @@
 //! peaks at the output plus the records of one topic (and the records are never more than
 //! the file).
 
+use std::borrow::Cow;
 use std::collections::{HashMap, VecDeque};
 use std::io::Read;
 
@@ -33,53 +34,88 @@ const CHUNK_MIN: usize = 1024;
 /// The raw records of one topic instance, in chunks that are never reallocated.
 #[derive(Default)]
 struct Records {
-    chunks: Vec<Vec<u8>>,
+    /// The chunk being filled, kept inline so a push touches no other heap memory.
+    cur: Vec<u8>,
+    full: Vec<Vec<u8>>,
     count: usize,
 }
 
 impl Records {
+    #[inline]
     fn push(&mut self, rec: &[u8]) {
-        match self.chunks.last_mut() {
-            Some(c) if c.capacity() - c.len() >= rec.len() => c.extend_from_slice(rec),
-            last => {
-                let cap = last
-                    .map_or(CHUNK_MIN, |c| (c.capacity() * 2).min(CHUNK_MAX))
-                    .max(rec.len());
-                let mut c = Vec::with_capacity(cap);
-                c.extend_from_slice(rec);
-                self.chunks.push(c);
-            }
+        if self.cur.capacity() - self.cur.len() < rec.len() {
+            self.grow(rec.len());
         }
+        self.cur.extend_from_slice(rec);
         self.count += 1;
     }
 
-    /// One column as f64: the `kind` value at `offset` of every record of `size` bytes.
-    fn column(&self, size: usize, offset: usize, kind: Kind) -> Vec<f64> {
-        let mut out = Vec::with_capacity(self.count);
-        macro_rules! col {
-            ($n:literal, $conv:expr) => {
-                for c in &self.chunks {
-                    out.extend(c.chunks_exact(size).map(|r| {
-                        let mut a = [0u8; $n];
-                        a.copy_from_slice(&r[offset..offset + $n]);
-                        $conv(a)
-                    }));
-                }
-            };
+    #[cold]
+    fn grow(&mut self, need: usize) {
+        let cap = match self.cur.capacity() {
+            0 => CHUNK_MIN,
+            c => (c * 2).min(CHUNK_MAX),
         }
-        match kind {
-            Kind::I8 | Kind::Bool | Kind::Char => col!(1, |a: [u8; 1]| f64::from(a[0] as i8)),
-            Kind::U8 => col!(1, |a: [u8; 1]| f64::from(a[0])),
-            Kind::I16 => col!(2, |a| f64::from(i16::from_le_bytes(a))),
-            Kind::U16 => col!(2, |a| f64::from(u16::from_le_bytes(a))),
-            Kind::I32 => col!(4, |a| f64::from(i32::from_le_bytes(a))),
-            Kind::U32 => col!(4, |a| f64::from(u32::from_le_bytes(a))),
-            Kind::F32 => col!(4, |a| f64::from(f32::from_le_bytes(a))),
-            Kind::I64 => col!(8, |a| i64::from_le_bytes(a) as f64),
-            Kind::U64 => col!(8, |a| u64::from_le_bytes(a) as f64),
-            Kind::F64 => col!(8, f64::from_le_bytes),
+        .max(need);
+        let done = std::mem::replace(&mut self.cur, Vec::with_capacity(cap));
+        if !done.is_empty() {
+            self.full.push(done);
+        }
+    }
+
+    /// The columns of `fields` (`(offset, kind)` in records of `size` bytes) as f64, each
+    /// allocated at its final length.
+    ///
+    /// The records are walked in blocks small enough for the L1 cache and every column takes
+    /// its values from the block in turn, so each record is read from memory once, however
+    /// many fields it has, and every column is written sequentially.
+    fn columns(&self, size: usize, fields: &[(usize, Kind)]) -> Vec<Vec<f64>> {
+        let mut out: Vec<Vec<f64>> = fields
+            .iter()
+            .map(|_| Vec::with_capacity(self.count))
+            .collect();
+        if size == 0 {
+            // Not reachable (every topic has a time stamp), but `chunks_exact(0)` would panic.
+            return out;
+        }
+        let block = size * (BLOCK_BYTES / size).max(1);
+        for c in self.full.iter().chain(std::iter::once(&self.cur)) {
+            for b in c.chunks(block) {
+                for (col, &(offset, kind)) in out.iter_mut().zip(fields) {
+                    extend_column(col, b, size, offset, kind);
+                }
+            }
         }
         out
+    }
+}
+
+/// Bytes of records converted per pass over the columns of a topic (a third of a typical L1
+/// data cache).
+const BLOCK_BYTES: usize = 16 * 1024;
+
+/// Appends the `kind` value at `offset` of every `size`-byte record in `block` to `out`.
+fn extend_column(out: &mut Vec<f64>, block: &[u8], size: usize, offset: usize, kind: Kind) {
+    macro_rules! col {
+        ($n:literal, $conv:expr) => {
+            out.extend(block.chunks_exact(size).map(|r| {
+                let mut a = [0u8; $n];
+                a.copy_from_slice(&r[offset..offset + $n]);
+                $conv(a)
+            }))
+        };
+    }
+    match kind {
+        Kind::I8 | Kind::Bool | Kind::Char => col!(1, |a: [u8; 1]| f64::from(a[0] as i8)),
+        Kind::U8 => col!(1, |a: [u8; 1]| f64::from(a[0])),
+        Kind::I16 => col!(2, |a| f64::from(i16::from_le_bytes(a))),
+        Kind::U16 => col!(2, |a| f64::from(u16::from_le_bytes(a))),
+        Kind::I32 => col!(4, |a| f64::from(i32::from_le_bytes(a))),
+        Kind::U32 => col!(4, |a| f64::from(u32::from_le_bytes(a))),
+        Kind::F32 => col!(4, |a| f64::from(f32::from_le_bytes(a))),
+        Kind::I64 => col!(8, |a| i64::from_le_bytes(a) as f64),
+        Kind::U64 => col!(8, |a| u64::from_le_bytes(a) as f64),
+        Kind::F64 => col!(8, f64::from_le_bytes),
     }
 }
 
@@ -308,13 +344,16 @@ fn hex(b: &[u8]) -> String {
         .join(" ")
 }
 
-/// Splits an info-style payload `key_len, "type name", value` into its parts.
-fn key_value(p: &[u8]) -> Option<(String, String, &[u8])> {
+/// Splits an info-style payload `key_len, "type name", value` into its parts. The key is
+/// cut at its first space as bytes: lossy UTF-8 decoding never swallows a space, so this is
+/// the split of the decoded key, without allocating the type.
+fn key_value(p: &[u8]) -> Option<(Cow<'_, str>, String, &[u8])> {
     let len = usize::from(*p.first()?);
     let key = p.get(1..1 + len)?;
-    let key = String::from_utf8_lossy(key);
-    let (ty, name) = key.split_once(' ')?;
-    Some((ty.to_string(), name.to_string(), &p[1 + len..]))
+    let space = key.iter().position(|&b| b == b' ')?;
+    let ty = String::from_utf8_lossy(&key[..space]);
+    let name = String::from_utf8_lossy(&key[space + 1..]).into_owned();
+    Some((ty, name, &p[1 + len..]))
 }
 
 /// A number of a basic type as text, when `b` has exactly its size.
@@ -599,7 +638,7 @@ impl Parser {
                 self.multi_ids.insert(key.clone(), self.multi.len());
                 self.multi.push(MultiInfo {
                     key,
-                    ty,
+                    ty: ty.into_owned(),
                     groups: vec![value.to_vec()],
                 });
             }
@@ -702,7 +741,15 @@ impl Parser {
                 }
             };
             let size = t.shape.size;
-            let mut time = t.records.column(size, t.timestamp, Kind::U64);
+            // One pass over the records: the raw time stamps first, then every field.
+            let plan: Vec<(usize, Kind)> = std::iter::once((t.timestamp, Kind::U64))
+                .chain(fields.iter().map(|f| (f.offset, f.kind)))
+                .collect();
+            let mut columns = t.records.columns(size, &plan).into_iter();
+            drop(t.records);
+            let mut time = columns.next().unwrap_or_default();
+            // A topic with nothing but a time stamp stays visible, with its sample count.
+            let raw_time = fields.is_empty().then(|| time.clone());
             for x in &mut time {
                 *x /= 1e6;
             }
@@ -711,19 +758,17 @@ impl Parser {
                 unordered.push(format!("{}[{}] ({backwards}x)", t.name, t.multi_id));
             }
             let prefix = format!("{}[{}]/", t.name, t.multi_id);
-            if fields.is_empty() {
-                // Keep a topic with nothing but a time stamp visible, with its sample count.
+            if let Some(values) = raw_time {
                 channels.push(Channel {
                     name: format!("{prefix}timestamp"),
                     unit: None,
-                    values: t.records.column(size, t.timestamp, Kind::U64),
+                    values,
                     time,
                 });
                 continue;
             }
             let last = fields.len() - 1;
-            for (i, f) in fields.into_iter().enumerate() {
-                let values = t.records.column(size, f.offset, f.kind);
+            for (i, (f, values)) in fields.into_iter().zip(columns).enumerate() {
                 let time = if i == last {
                     std::mem::take(&mut time)
                 } else {

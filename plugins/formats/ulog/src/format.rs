@@ -34,19 +34,23 @@ pub(crate) enum Kind {
 
 impl Kind {
     pub(crate) fn parse(s: &str) -> Option<Kind> {
+        Kind::parse_bytes(s.as_bytes())
+    }
+
+    pub(crate) fn parse_bytes(s: &[u8]) -> Option<Kind> {
         Some(match s {
-            "int8_t" => Kind::I8,
-            "uint8_t" => Kind::U8,
-            "int16_t" => Kind::I16,
-            "uint16_t" => Kind::U16,
-            "int32_t" => Kind::I32,
-            "uint32_t" => Kind::U32,
-            "int64_t" => Kind::I64,
-            "uint64_t" => Kind::U64,
-            "float" => Kind::F32,
-            "double" => Kind::F64,
-            "bool" => Kind::Bool,
-            "char" => Kind::Char,
+            b"int8_t" => Kind::I8,
+            b"uint8_t" => Kind::U8,
+            b"int16_t" => Kind::I16,
+            b"uint16_t" => Kind::U16,
+            b"int32_t" => Kind::I32,
+            b"uint32_t" => Kind::U32,
+            b"int64_t" => Kind::I64,
+            b"uint64_t" => Kind::U64,
+            b"float" => Kind::F32,
+            b"double" => Kind::F64,
+            b"bool" => Kind::Bool,
+            b"char" => Kind::Char,
             _ => return None,
         })
     }
@@ -118,11 +122,18 @@ pub(crate) struct Format {
 }
 
 /// Parses the payload of an `F` message into `(name, format)`.
+///
+/// The text is split on its ASCII delimiters as bytes (`:`, `;`, ` `, `[`, `]` never occur
+/// inside a multi-byte UTF-8 sequence, so the pieces are exactly those of splitting the
+/// string); `str::split` with a `char` pattern costs a `memchr` call per short piece.
 pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
     let text = String::from_utf8_lossy(payload);
-    let (name, body) = text
-        .split_once(':')
+    let text = text.as_bytes();
+    let colon = text
+        .iter()
+        .position(|&b| b == b':')
         .ok_or_else(|| "format definition without a `:` after the type name".to_string())?;
+    let name = utf8(&text[..colon]);
     if name.is_empty() || name.len() > MAX_NAME {
         return Err(format!(
             "format definition with a type name of {} bytes (1..={MAX_NAME} allowed)",
@@ -130,54 +141,65 @@ pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
         ));
     }
     // pyulog reads only the part up to a second `:`, if any.
-    let body = body.split(':').next().unwrap_or_default();
+    let body = &text[colon + 1..];
+    let body = body.split(|&b| b == b':').next().unwrap_or_default();
     let mut fields = Vec::new();
-    for item in body.split(';').filter(|s| !s.is_empty()) {
-        let mut parts = item.split(' ');
+    for item in body.split(|&b| b == b';').filter(|s| !s.is_empty()) {
+        let mut parts = item.split(|&b| b == b' ');
         let ty = parts.next().unwrap_or_default();
         let fname = parts
             .next()
-            .ok_or_else(|| format!("field `{item}` of `{name}` has no name"))?;
+            .ok_or_else(|| format!("field `{}` of `{name}` has no name", utf8(item)))?;
         if fname.is_empty() || fname.len() > MAX_NAME {
             return Err(format!(
-                "field `{item}` of `{name}` has a name of {} bytes (1..={MAX_NAME} allowed)",
+                "field `{}` of `{name}` has a name of {} bytes (1..={MAX_NAME} allowed)",
+                utf8(item),
                 fname.len()
             ));
         }
-        let (base, count, is_array) = match ty.split_once('[') {
+        let (base, count, is_array) = match ty.iter().position(|&b| b == b'[') {
             None => (ty, 1, false),
-            Some((base, rest)) => {
+            Some(open) => {
+                let (base, rest) = (&ty[..open], &ty[open + 1..]);
                 let digits = rest
-                    .strip_suffix(']')
-                    .ok_or_else(|| format!("field `{item}` of `{name}`: unclosed `[`"))?;
-                let n: usize = digits
+                    .strip_suffix(b"]")
+                    .ok_or_else(|| format!("field `{}` of `{name}`: unclosed `[`", utf8(item)))?;
+                let n: usize = utf8(digits)
                     .parse()
                     .ok()
                     .filter(|n| *n <= usize::from(u16::MAX))
                     .ok_or_else(|| {
                         format!(
-                            "field `{item}` of `{name}`: array size `{digits}` is not a number \
-                             up to 65535"
+                            "field `{}` of `{name}`: array size `{}` is not a number up to \
+                             65535",
+                            utf8(item),
+                            utf8(digits)
                         )
                     })?;
                 (base, n.max(1), n > 0)
             }
         };
         if base.is_empty() {
-            return Err(format!("field `{item}` of `{name}` has no type"));
+            return Err(format!("field `{}` of `{name}` has no type", utf8(item)));
         }
-        let ty = match Kind::parse(base) {
+        let ty = match Kind::parse_bytes(base) {
             Some(k) => Ty::Basic(k),
-            None => Ty::Nested(base.to_string()),
+            None => Ty::Nested(utf8(base).to_string()),
         };
         fields.push(FieldDef {
             ty,
             count,
             is_array,
-            name: fname.to_string(),
+            name: utf8(fname).to_string(),
         });
     }
     Ok((name.to_string(), Format { fields }))
+}
+
+/// A piece of valid UTF-8 cut at ASCII delimiters, as `str` (never empty by failure: the
+/// pieces of a valid string split at ASCII bytes are valid).
+fn utf8(b: &[u8]) -> &str {
+    std::str::from_utf8(b).unwrap_or_default()
 }
 
 /// One numeric field of a flattened record that becomes a channel.

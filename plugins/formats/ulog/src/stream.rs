@@ -42,17 +42,26 @@ impl<'a> Stream<'a> {
     }
 
     /// The unread bytes currently in the window (may be fewer than the file has left).
+    #[inline]
     pub(crate) fn available(&self) -> &[u8] {
         &self.buf[self.pos..self.end]
     }
 
     /// Makes at least `n` unread bytes available (`n <= WINDOW`); returns how many are, which
     /// is fewer than `n` only at the end of the input.
+    #[inline]
     pub(crate) fn fill(&mut self, n: usize) -> std::io::Result<usize> {
         debug_assert!(n <= WINDOW);
         if self.end - self.pos >= n || self.eof {
             return Ok(self.end - self.pos);
         }
+        self.refill(n)
+    }
+
+    /// The slow half of [`Stream::fill`], kept out of line so the per-message check inlines.
+    #[cold]
+    #[inline(never)]
+    fn refill(&mut self, n: usize) -> std::io::Result<usize> {
         if self.pos > 0 {
             self.buf.copy_within(self.pos..self.end, 0);
             self.base += self.pos as u64;
@@ -80,6 +89,7 @@ impl<'a> Stream<'a> {
     }
 
     /// Marks `n` available bytes as read.
+    #[inline]
     pub(crate) fn consume(&mut self, n: usize) {
         debug_assert!(self.pos + n <= self.end);
         self.pos += n;
