@@ -729,7 +729,8 @@ impl Parser {
             if t.records.count == 0 {
                 continue;
             }
-            let fields = match self.formats.flatten(&t.name) {
+            let prefix = format!("{}[{}]/", t.name, t.multi_id);
+            let fields = match self.formats.flatten(&t.name, &prefix) {
                 Ok(f) => f,
                 Err(e) => {
                     let name = t.name.clone();
@@ -757,7 +758,6 @@ impl Parser {
             if backwards > 0 {
                 unordered.push(format!("{}[{}] ({backwards}x)", t.name, t.multi_id));
             }
-            let prefix = format!("{}[{}]/", t.name, t.multi_id);
             if let Some(values) = raw_time {
                 channels.push(Channel {
                     name: format!("{prefix}timestamp"),
@@ -775,7 +775,7 @@ impl Parser {
                     time.clone()
                 };
                 channels.push(Channel {
-                    name: format!("{prefix}{}", f.name),
+                    name: f.name,
                     unit: None,
                     time,
                     values,

@@ -7,6 +7,7 @@
 //! type) costs at most what one data message of that size would.
 
 use std::collections::HashMap;
+use std::rc::Rc;
 
 /// Largest record a data message can carry: 65535 payload bytes less the 2-byte message id.
 pub(crate) const MAX_RECORD: usize = u16::MAX as usize - 2;
@@ -94,10 +95,14 @@ pub(crate) fn le_u64(b: &[u8]) -> u64 {
     u64::from_le_bytes(arr(b))
 }
 
+/// A byte range of [`Format::text`]; field and type names are kept as ranges so a
+/// definition costs two allocations however many fields it has.
+type Span = (usize, usize);
+
 #[derive(Debug, Clone, PartialEq)]
 enum Ty {
     Basic(Kind),
-    Nested(String),
+    Nested(Span),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -106,19 +111,25 @@ struct FieldDef {
     /// Element count; 1 for a scalar (pyulog reads `type[0]` as a scalar too).
     count: usize,
     is_array: bool,
-    name: String,
-}
-
-impl FieldDef {
-    fn is_padding(&self) -> bool {
-        self.name.starts_with("_padding")
-    }
+    name: Span,
+    /// The name starts with `_padding`.
+    padding: bool,
+    /// The name is `timestamp`.
+    timestamp: bool,
 }
 
 /// One parsed `F` message.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Format {
+    /// The definition as text; the spans of `fields` point into it.
+    text: String,
     fields: Vec<FieldDef>,
+}
+
+impl Format {
+    fn str(&self, (start, end): Span) -> &str {
+        self.text.get(start..end).unwrap_or_default()
+    }
 }
 
 /// Parses the payload of an `F` message into `(name, format)`.
@@ -127,8 +138,11 @@ pub(crate) struct Format {
 /// inside a multi-byte UTF-8 sequence, so the pieces are exactly those of splitting the
 /// string); `str::split` with a `char` pattern costs a `memchr` call per short piece.
 pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
-    let text = String::from_utf8_lossy(payload);
-    let text = text.as_bytes();
+    let owned = String::from_utf8_lossy(payload).into_owned();
+    let text = owned.as_bytes();
+    // Where a piece cut from `text` starts in it.
+    let at = |piece: &[u8]| piece.as_ptr() as usize - text.as_ptr() as usize;
+    let span = |piece: &[u8]| (at(piece), at(piece) + piece.len());
     let colon = text
         .iter()
         .position(|&b| b == b':')
@@ -184,16 +198,25 @@ pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
         }
         let ty = match Kind::parse_bytes(base) {
             Some(k) => Ty::Basic(k),
-            None => Ty::Nested(utf8(base).to_string()),
+            None => Ty::Nested(span(base)),
         };
         fields.push(FieldDef {
             ty,
             count,
             is_array,
-            name: utf8(fname).to_string(),
+            name: span(fname),
+            padding: fname.starts_with(b"_padding"),
+            timestamp: fname == b"timestamp",
         });
     }
-    Ok((name.to_string(), Format { fields }))
+    let name = name.to_string();
+    Ok((
+        name,
+        Format {
+            text: owned,
+            fields,
+        },
+    ))
 }
 
 /// A piece of valid UTF-8 cut at ASCII delimiters, as `str` (never empty by failure: the
@@ -224,7 +247,8 @@ pub(crate) struct Shape {
 /// All definitions seen, with memoised sizes.
 #[derive(Debug, Default)]
 pub(crate) struct Formats {
-    defs: HashMap<String, Format>,
+    /// Shared so that walking a definition does not copy its fields.
+    defs: HashMap<String, Rc<Format>>,
     sizes: HashMap<String, usize>,
     /// Shapes by top-level type, so repeated subscriptions cost a look-up.
     shapes: HashMap<String, Result<Shape, String>>,
@@ -233,7 +257,7 @@ pub(crate) struct Formats {
 impl Formats {
     /// Adds or replaces a definition (pyulog keeps the last one).
     pub(crate) fn insert(&mut self, name: String, format: Format) {
-        self.defs.insert(name, format);
+        self.defs.insert(name, Rc::new(format));
         self.sizes.clear();
         self.shapes.clear();
     }
@@ -249,14 +273,14 @@ impl Formats {
             ));
         }
         let fields = match self.defs.get(name) {
-            Some(f) => f.fields.clone(),
+            Some(f) => Rc::clone(f),
             None => return Err(format!("type `{name}` has no format definition")),
         };
         let mut total = 0usize;
-        for f in &fields {
+        for f in &fields.fields {
             let elem = match &f.ty {
                 Ty::Basic(k) => k.size(),
-                Ty::Nested(t) => self.size_of(t, depth + 1)?,
+                Ty::Nested(t) => self.size_of(fields.str(*t), depth + 1)?,
             };
             total = elem
                 .checked_mul(f.count)
@@ -285,23 +309,20 @@ impl Formats {
     fn compute_shape(&mut self, name: &str) -> Result<Shape, String> {
         self.size_of(name, 0)?;
         let fields = match self.defs.get(name) {
-            Some(f) => f.fields.clone(),
+            Some(f) => Rc::clone(f),
             None => return Err(format!("type `{name}` has no format definition")),
         };
-        let kept = fields.len() - fields.iter().rev().take_while(|f| f.is_padding()).count();
+        let all = &fields.fields;
+        let kept = all.len() - all.iter().rev().take_while(|f| f.padding).count();
         let mut offset = 0;
         let mut timestamp = None;
-        for f in &fields[..kept] {
-            if f.name == "timestamp"
-                && timestamp.is_none()
-                && !f.is_array
-                && f.ty == Ty::Basic(Kind::U64)
-            {
+        for f in &all[..kept] {
+            if f.timestamp && timestamp.is_none() && !f.is_array && f.ty == Ty::Basic(Kind::U64) {
                 timestamp = Some(offset);
             }
             let elem = match &f.ty {
                 Ty::Basic(k) => k.size(),
-                Ty::Nested(t) => self.size_of(t, 1)?,
+                Ty::Nested(t) => self.size_of(fields.str(*t), 1)?,
             };
             offset += elem * f.count;
         }
@@ -312,69 +333,93 @@ impl Formats {
     }
 
     /// The channel fields of top-level type `name`: numbers only (no `char`), no `_padding`
-    /// paths and no top-level `timestamp`, which is the time axis.
-    pub(crate) fn flatten(&mut self, name: &str) -> Result<Vec<FlatField>, String> {
+    /// paths and no top-level `timestamp`, which is the time axis. Each name is `prefix`
+    /// followed by the field's path, so a channel name is built once, in place.
+    pub(crate) fn flatten(&mut self, name: &str, prefix: &str) -> Result<Vec<FlatField>, String> {
         self.size_of(name, 0)?;
         let mut out = Vec::new();
-        let mut prefix = String::new();
-        self.walk(name, &mut prefix, 0, true, &mut out)?;
+        let mut path = String::with_capacity(prefix.len() + 64);
+        path.push_str(prefix);
+        self.walk(name, &mut path, prefix.len(), 0, true, &mut out)?;
         Ok(out)
     }
 
+    /// Appends the fields of type `name` at `offset` to `out`; `path[base..]` is the field
+    /// path so far.
     fn walk(
         &mut self,
         name: &str,
-        prefix: &mut String,
+        path: &mut String,
+        base: usize,
         mut offset: usize,
         top: bool,
         out: &mut Vec<FlatField>,
     ) -> Result<usize, String> {
         let fields = match self.defs.get(name) {
-            Some(f) => f.fields.clone(),
+            Some(f) => Rc::clone(f),
             None => return Err(format!("type `{name}` has no format definition")),
         };
-        for f in &fields {
+        for f in &fields.fields {
             let elem = match &f.ty {
                 Ty::Basic(k) => k.size(),
-                Ty::Nested(t) => self.size_of(t, 1)?,
+                Ty::Nested(t) => self.size_of(fields.str(*t), 1)?,
             };
-            let skip = f.is_padding()
+            let skip = f.padding
                 || elem == 0
                 || f.ty == Ty::Basic(Kind::Char)
-                || (top && f.name == "timestamp" && !f.is_array);
+                || (top && f.timestamp && !f.is_array);
             if skip {
                 offset += elem * f.count;
                 continue;
             }
             for i in 0..f.count {
-                let keep = prefix.len();
-                prefix.push_str(&f.name);
+                let keep = path.len();
+                path.push_str(fields.str(f.name));
                 if f.is_array {
-                    prefix.push('[');
-                    prefix.push_str(&i.to_string());
-                    prefix.push(']');
+                    path.push('[');
+                    push_decimal(path, i);
+                    path.push(']');
                 }
-                if prefix.len() > MAX_NAME {
+                if path.len() - base > MAX_NAME {
                     return Err(format!(
-                        "flattened field name `{prefix}` is longer than {MAX_NAME} bytes"
+                        "flattened field name `{}` is longer than {MAX_NAME} bytes",
+                        &path[base..]
                     ));
                 }
                 match &f.ty {
                     Ty::Basic(kind) => out.push(FlatField {
-                        name: prefix.clone(),
+                        name: path.clone(),
                         kind: *kind,
                         offset,
                     }),
                     Ty::Nested(t) => {
-                        prefix.push('.');
-                        self.walk(t, prefix, offset, false, out)?;
+                        path.push('.');
+                        self.walk(fields.str(*t), path, base, offset, false, out)?;
                     }
                 }
-                prefix.truncate(keep);
+                path.truncate(keep);
                 offset += elem;
             }
         }
         Ok(offset)
+    }
+}
+
+/// Appends `n` in decimal (what `n.to_string()` gives, without allocating).
+fn push_decimal(s: &mut String, n: usize) {
+    let mut digits = [0u8; 20];
+    let mut i = digits.len();
+    let mut n = n;
+    loop {
+        i -= 1;
+        digits[i] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    for &d in &digits[i..] {
+        s.push(char::from(d));
     }
 }
 
@@ -399,7 +444,7 @@ mod tests {
             "outer:uint64_t timestamp;inner[2] arr;inner one;char[4] label;int16_t[2] v;uint8_t[2] _padding0;",
         ]);
         let names: Vec<(String, usize)> = f
-            .flatten("outer")
+            .flatten("outer", "")
             .unwrap()
             .into_iter()
             .map(|x| (x.name, x.offset))
@@ -433,7 +478,7 @@ mod tests {
     fn types_larger_than_a_message_are_refused_before_allocating() {
         let mut f = formats(&["a:uint8_t[60000] x;", "b:a[60000] y;"]);
         assert!(f.shape("a").is_ok());
-        let err = f.flatten("b").unwrap_err();
+        let err = f.flatten("b", "").unwrap_err();
         assert!(
             err.contains("larger than the largest data message"),
             "{err}"
@@ -444,7 +489,7 @@ mod tests {
     #[test]
     fn zero_sized_nested_arrays_cost_nothing_to_walk() {
         let mut f = formats(&["e:", "m:e[65000] x;", "t:uint64_t timestamp;m[65000] y;"]);
-        assert_eq!(f.flatten("t").unwrap(), vec![]);
+        assert_eq!(f.flatten("t", "").unwrap(), vec![]);
         assert_eq!(f.shape("t").unwrap().size, 8);
     }
 }
