@@ -128,9 +128,10 @@ impl Cia {
         self.check_data(data, dim)?;
         let u = &data.inputs[0];
         // The altitude model has no z term (a2 = 0): z - z(0) obeys the same equation, and
-        // starting the output filter from rest then adds no initial-condition transient.
-        let offset = match p.template {
-            Template::Altitude => data.output[0],
+        // starting the output filter from rest then adds no initial-condition transient
+        // (z(0) of each segment: every segment starts its filters from rest).
+        let offset_at = |k: usize| match p.template {
+            Template::Altitude => data.output[k],
             Template::Ct => 0.0,
         };
         let y = &data.output;
@@ -148,8 +149,13 @@ impl Cia {
         let target = |i: usize| i * (n_samples - 1) / (points - 1);
         let mut next_point = 0usize;
         // Block boundaries for the standard errors (batch means over the estimation part).
+        let estimated: usize = data
+            .segments()
+            .iter()
+            .map(|s| s.len.saturating_sub(1 + warmup_samples))
+            .sum();
         let blocks = n_blocks(
-            ts * (n_samples - 1 - warmup_samples.min(n_samples - 1)) as f64,
+            ts * estimated as f64,
             slowest_rate(self.params.filter_coefficients()),
             dim,
         );
@@ -160,11 +166,30 @@ impl Cia {
         let mut trajectory_t = Vec::with_capacity(points);
         let mut trajectories = vec![Vec::with_capacity(points); dim];
         ctx.progress(0.0, "cia: integrating filters and estimator");
+        // Segments (a record split at gaps) run one after the other through the same
+        // estimator; the filters restart at rest and warm up again in each.
+        let mut seg_start = 0usize;
+        let mut seg_end = data.segments().first().map_or(n_samples, |s| s.end());
+        let mut next_seg = 1usize;
+        let mut offset = offset_at(0);
         for k in 0..n_samples {
-            if k > warmup_samples {
+            if k == seg_end {
+                if let Some(seg) = data.segments().get(next_seg) {
+                    (seg_start, seg_end) = (seg.start, seg.end());
+                    next_seg += 1;
+                } else {
+                    seg_end = n_samples;
+                }
+                rec.restart_filters();
+                offset = offset_at(k);
+            }
+            let j = k - seg_start;
+            if j > warmup_samples {
                 rec.step(y[k - 1] - offset, y[k] - offset, u[k - 1]);
-            } else if k > 0 {
+            } else if j > 0 && seg_start == 0 {
                 rec.step_filters(y[k - 1] - offset, y[k] - offset, u[k - 1]);
+            } else if j > 0 {
+                rec.warm_filters(y[k - 1] - offset, y[k] - offset, u[k - 1]);
             }
             if k % CHECK_EVERY == 0 && k > 0 {
                 ctx.check()?;
@@ -279,6 +304,18 @@ impl Cia {
                 warnings.push(msg);
             }
         }
+        let idle = data
+            .segments()
+            .iter()
+            .filter(|s| s.len <= warmup_samples + 1)
+            .count();
+        if data.segments().len() > 1 && idle > 0 {
+            warnings.push(format!(
+                "{idle} of the {} segments are no longer than the warm-up ({warmup_samples} \
+                 samples) and add nothing to the estimate; lower `warmup` to use them",
+                data.segments().len()
+            ));
+        }
         let settle = 5.0 / slowest_rate(self.params.filter_coefficients());
         if self.params.warmup() < settle {
             warnings.push(format!(
@@ -346,15 +383,24 @@ impl Cia {
             )));
         }
         let skip = warmup_samples(self.params.warmup(), ts);
-        if data.len().saturating_sub(skip) < need {
+        let left: usize = data
+            .segments()
+            .iter()
+            .map(|s| s.len.saturating_sub(skip))
+            .sum();
+        if left < need {
+            let each = if data.segments().len() > 1 {
+                format!(" in each of the {} segments", data.segments().len())
+            } else {
+                String::new()
+            };
             return Err(Error::param(
                 "warmup",
                 format!(
-                    "the warm-up of {:.3} s ({skip} samples) leaves {} of the {} samples for \
-                     {dim} parameters (at least {need} needed): lower `warmup`, use a faster \
-                     filter (larger lambda), or widen the window",
+                    "the warm-up of {:.3} s ({skip} samples{each}) leaves {left} of the {} \
+                     samples for {dim} parameters (at least {need} needed): lower `warmup`, use \
+                     a faster filter (larger lambda), or widen the window",
                     self.params.warmup(),
-                    data.len().saturating_sub(skip),
                     data.len()
                 ),
             ));

@@ -51,6 +51,14 @@
 //! recursion agrees to 3e-12 (tests/discretisation.rs). Trajectories are `Omega(t)` at no
 //! more than 2000 evenly spread samples.
 //!
+//! # Segments
+//!
+//! A dataset in several segments (a log split at gaps, [`sysid_core::Dataset::segments`]) runs
+//! through one estimator, segment after segment: at each new segment the filters restart from
+//! rest ([`Recursion::restart_filters`]), the altitude offset is that segment's first sample,
+//! and the warm-up is spent again before estimation resumes. The gap itself carries no data
+//! and forgets nothing (the estimator's clock stops); trajectories keep the dataset's times.
+//!
 //! # Parameters
 //!
 //! | Name | Default | Purpose | Range |
@@ -124,6 +132,9 @@ pub mod filter;
 pub mod fit;
 pub mod params;
 pub mod recursion;
+
+#[cfg(test)]
+mod segment_tests;
 
 pub use adapter::CiaEstimator;
 pub use fit::{Cia, Convergence, FittedCia, MAX_TRAJECTORY_POINTS, VERSION};

@@ -95,6 +95,9 @@ pub struct Recursion {
     c0: f64,
     c1: f64,
     time: f64,
+    /// True when the current sample ended an estimator interval, so that its end weight `c1`
+    /// is still to be added (see `info`).
+    pending: bool,
 }
 
 impl Recursion {
@@ -146,6 +149,7 @@ impl Recursion {
             c0,
             c1,
             time: 0.0,
+            pending: false,
         })
     }
 
@@ -184,9 +188,15 @@ impl Recursion {
         self.advance(y0, y1, u0);
         self.decay *= e;
         self.weight = self.weight * e + self.step_weight;
+        self.pending = true;
     }
 
     fn advance(&mut self, y0: f64, y1: f64, u0: f64) {
+        self.advance_filters(y0, y1, u0);
+        self.time += self.filter.ts;
+    }
+
+    fn advance_filters(&mut self, y0: f64, y1: f64, u0: f64) {
         let n = self.n;
         let slope = (y1 - y0) / self.filter.ts;
         let map = &self.filter.step;
@@ -199,13 +209,35 @@ impl Recursion {
         map.apply(x_c, 1.0, 0.0, s_c);
         std::mem::swap(&mut self.x, &mut self.scratch);
         self.y = y1;
-        self.time += self.filter.ts;
     }
 
     /// Advances the filters only, over one sample interval, leaving the estimator as it is:
     /// the warm-up that lets initial-condition transients of the filters die out.
     pub fn step_filters(&mut self, y0: f64, y1: f64, u0: f64) {
         self.advance(y0, y1, u0);
+    }
+
+    /// Starts a new segment (a separate experiment, e.g. after a logging gap): the current
+    /// sample's pending end weight is added to the sums, the filters are put at rest and the
+    /// estimator keeps what it has learnt. No time passes for the estimator: the gap carries
+    /// no data and forgets nothing. Warm the filters up on the new segment with
+    /// [`Recursion::warm_filters`] before estimating again.
+    pub fn restart_filters(&mut self) {
+        if self.pending {
+            let (info, q, r) = self.sums();
+            self.info = info;
+            self.q = q;
+            self.r = r;
+            self.pending = false;
+        }
+        self.x.fill(0.0);
+        self.y = 0.0;
+    }
+
+    /// Advances the filters only, like [`Recursion::step_filters`], without advancing the
+    /// estimator's clock: the warm-up of a segment after [`Recursion::restart_filters`].
+    pub fn warm_filters(&mut self, y0: f64, y1: f64, u0: f64) {
+        self.advance_filters(y0, y1, u0);
     }
 
     /// `Omega` without the prior: `D^-1 q` with `D` the data part of `P`, or `None` when the
@@ -247,7 +279,7 @@ impl Recursion {
         let (rho, target) = self.regressor();
         let mut info = self.info.clone();
         let mut q = self.q.clone();
-        if self.weight > 0.0 {
+        if self.pending {
             for a in 0..dim {
                 for b in a..dim {
                     info[a * dim + b] += self.c1 * rho[a] * rho[b];
@@ -255,7 +287,7 @@ impl Recursion {
                 q[a] += self.c1 * rho[a] * target;
             }
         }
-        let r = if self.weight > 0.0 {
+        let r = if self.pending {
             self.r + self.c1 * target * target
         } else {
             self.r

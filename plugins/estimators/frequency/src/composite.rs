@@ -18,12 +18,13 @@
 //! changes no weight, only the reported error.
 
 use std::f64::consts::PI;
+use std::ops::Range;
 
 use realfft::num_complex::Complex64;
 use sysid_core::{Error, Result};
 
 use crate::miso;
-use crate::spectra::{SegmentDetrend, Segmenting, SpectralMatrix, spectral_matrix};
+use crate::spectra::{SegmentDetrend, Segmenting, SpectralMatrix, spectral_matrix_in};
 
 /// Random-error factor for Hann windows with overlap.
 pub const RANDOM_ERROR_FACTOR: f64 = 0.7416;
@@ -98,6 +99,30 @@ pub fn composite(
     w: &[f64],
 ) -> Result<Composite> {
     let n = signals.first().map_or(0, |s| s.len());
+    composite_in(
+        signals,
+        ts,
+        windows_s,
+        overlap,
+        w,
+        std::slice::from_ref(&(0..n)),
+    )
+}
+
+/// [`composite`] over a record in segments (`ranges`, e.g. split at gaps): every window lies
+/// wholly inside one segment, so no spectrum mixes samples from both sides of a gap. The
+/// windows must fit in the longest segment.
+pub fn composite_in(
+    signals: &[&[f64]],
+    ts: f64,
+    windows_s: &[f64],
+    overlap: f64,
+    w: &[f64],
+    ranges: &[Range<usize>],
+) -> Result<Composite> {
+    // The longest stretch a window can lie in: the record, or its longest segment.
+    let n = ranges.iter().map(|r| r.len()).max().unwrap_or(0);
+    let several = ranges.len() > 1;
     if windows_s.is_empty() {
         return Err(Error::param("windows", "at least one window is needed"));
     }
@@ -114,10 +139,15 @@ pub fn composite(
             ));
         }
         if l > n as f64 {
+            let what = if several {
+                "the longest segment of the record"
+            } else {
+                "the record"
+            };
             return Err(Error::param(
                 "window_lengths",
                 format!(
-                    "a window of {t} s ({l} samples) is longer than the record ({:.3} s, {n} \
+                    "a window of {t} s ({l} samples) is longer than {what} ({:.3} s, {n} \
                      samples); choose shorter windows",
                     n as f64 * ts
                 ),
@@ -136,7 +166,7 @@ pub fn composite(
                 overlap: ov.min(l - 1),
                 detrend: SegmentDetrend::Constant,
             };
-            spectral_matrix(signals, ts, &seg, w)
+            spectral_matrix_in(signals, ts, &seg, w, ranges)
         })
         .collect::<Result<Vec<_>>>()?;
     let p = signals.len();

@@ -528,7 +528,11 @@ impl Freq {
             )));
         }
         data.require_excited_inputs()?;
-        let record = n as f64 * ts;
+        // Windows never span a gap: with segments, the record they fit in is the longest one.
+        let ranges: Vec<std::ops::Range<usize>> =
+            data.segments().iter().map(|s| s.rows()).collect();
+        let longest = ranges.iter().map(|r| r.len()).max().unwrap_or(n);
+        let record = longest as f64 * ts;
         let nyquist = PI / ts;
         let w_max = p.w_max.unwrap_or(nyquist / 2.0);
         if w_max > nyquist * (1.0 + 1e-12) {
@@ -590,7 +594,7 @@ impl Freq {
         w_all.extend_from_slice(&fit_w);
         let mut signals: Vec<&[f64]> = data.inputs.iter().map(Vec::as_slice).collect();
         signals.push(&data.output);
-        let comp = composite::composite(&signals, ts, &windows_s, p.overlap, &w_all)?;
+        let comp = composite::composite_in(&signals, ts, &windows_s, p.overlap, &w_all, &ranges)?;
         if comp.below_two_periods > 0 {
             warnings.push(format!(
                 "{} of the frequencies lie below two periods of the longest window ({:.3} s): \
@@ -961,7 +965,11 @@ impl Freq {
                 seeds.push(x);
             }
             let nk = 1 + (tau / ts).floor() as usize;
-            if let Some(den) = seed::arx_denominator(&data.inputs, &data.output, ts, p.den, nk) {
+            let ranges: Vec<std::ops::Range<usize>> =
+                data.segments().iter().map(|s| s.rows()).collect();
+            let seed_den =
+                seed::arx_denominator_in(&data.inputs, &data.output, ts, p.den, nk, &ranges);
+            if let Some(den) = seed_den {
                 let a = seed::normalise_den(problem, &den);
                 if let Some(x) = seed::numerators_for(problem, points, &a, tn) {
                     seeds.push(x);

@@ -22,6 +22,11 @@
 //! `coherence_mean` travel in `diagnostics.extra["metrics"]`, which `sysid_core::FitReport`
 //! moves to `metrics.estimation`.
 //!
+//! Segments: a record in several segments (a log split at gaps,
+//! `sysid_core::Dataset::segments`) is averaged over the windows that lie wholly inside one
+//! segment ([`spectra::Segmenting::window_starts`]), window lengths are bounded by the longest
+//! segment, and the ARX seed has its rows inside segments and one intercept per segment.
+//!
 //! What it is not: no state-space identification (CIFER's DERIVID), no real-time or recursive
 //! spectra, no frequency-sweep design, no log decoding.
 
@@ -31,6 +36,9 @@ pub mod miso;
 pub mod navfit;
 pub mod seed;
 pub mod spectra;
+
+#[cfg(test)]
+mod segment_tests;
 
 pub use estimator::{FittedFreq, Freq, FreqEstimator, FreqParams, FreqValidParams, Verdict};
 

@@ -11,6 +11,8 @@
 //!
 //! Seeds only need to be in the right basin; a failed seed is skipped, never an error.
 
+use std::ops::Range;
+
 use nalgebra::{DMatrix, DVector};
 use realfft::num_complex::Complex64;
 use sysid_linalg::LeastSquares;
@@ -176,33 +178,66 @@ pub fn arx_denominator(
     den: usize,
     nk: usize,
 ) -> Option<Vec<f64>> {
+    arx_denominator_in(inputs, y, ts, den, nk, std::slice::from_ref(&(0..y.len())))
+}
+
+/// [`arx_denominator`] on a record in segments (`ranges`, e.g. split at gaps): the rows are
+/// those of every segment whose lags stay inside it, and each segment has its own intercept
+/// (its own operating point).
+pub fn arx_denominator_in(
+    inputs: &[Vec<f64>],
+    y: &[f64],
+    ts: f64,
+    den: usize,
+    nk: usize,
+    ranges: &[Range<usize>],
+) -> Option<Vec<f64>> {
     if den == 0 {
         return Some(vec![1.0]);
     }
     let na = den;
     let nb = den + 1;
-    let n = y.len();
     let k0 = na.max(nk + nb - 1);
-    if n <= k0 + 4 * (na + nb * inputs.len()) {
+    let usable: Vec<&Range<usize>> = ranges
+        .iter()
+        .filter(|r| r.end <= y.len() && r.len() > k0)
+        .collect();
+    let rows: usize = usable.iter().map(|r| r.len() - k0).sum();
+    if usable.is_empty() || rows <= 4 * (na + nb * inputs.len()) {
         return None;
+    }
+    // The rows, at most ARX_MAX_ROWS of them, taken segment by segment.
+    let mut budget = ARX_MAX_ROWS;
+    let mut blocks: Vec<Range<usize>> = Vec::with_capacity(usable.len());
+    for r in usable {
+        if budget == 0 {
+            break;
+        }
+        let start = r.start + k0;
+        let end = r.end.min(start + budget);
+        budget -= end - start;
+        blocks.push(start..end);
     }
     // An intercept column rather than mean removal: record means do not satisfy the
     // steady-state relation of the model exactly, and the mismatch would bias the poles.
-    let d = na + nb * inputs.len() + 1;
+    let d0 = na + nb * inputs.len();
+    let d = d0 + blocks.len();
     let mut ls = LeastSquares::new(d);
     let mut phi = vec![0.0; d];
-    phi[d - 1] = 1.0;
-    let end = n.min(k0 + ARX_MAX_ROWS);
-    for k in k0..end {
-        for i in 0..na {
-            phi[i] = -y[k - 1 - i];
-        }
-        for (j, u) in inputs.iter().enumerate() {
-            for l in 0..nb {
-                phi[na + j * nb + l] = u[k - nk - l];
+    for (s, rows) in blocks.into_iter().enumerate() {
+        phi[d0..].fill(0.0);
+        phi[d0 + s] = 1.0;
+        for k in rows {
+            for i in 0..na {
+                phi[i] = -y[k - 1 - i];
             }
+            for (j, u) in inputs.iter().enumerate() {
+                for l in 0..nb {
+                    phi[na + j * nb + l] = u[k - nk - l];
+                }
+            }
+            ls.push_row(&phi, y[k]);
         }
-        ls.push_row(&phi, y[k]);
     }
     let sol = ls.finish().ok()?;
     let mut a = vec![1.0];

@@ -22,6 +22,7 @@
 //! frequencies; this gives any set.
 
 use std::f64::consts::PI;
+use std::ops::Range;
 
 use realfft::RealFftPlanner;
 use realfft::num_complex::Complex64;
@@ -86,6 +87,33 @@ impl Segmenting {
             )));
         }
         Ok((n - l) / (l - self.overlap) + 1)
+    }
+
+    /// First samples of the windows that lie wholly inside one of `ranges` (the segments of
+    /// a record split at gaps; `[0..n]` for one record): no window spans two segments, and a
+    /// segment shorter than the window gives none. Errors when the window fits in none.
+    pub fn window_starts(&self, ranges: &[Range<usize>]) -> Result<Vec<usize>> {
+        let hop = self.window_len.saturating_sub(self.overlap).max(1);
+        if let [r] = ranges {
+            let n_seg = self.segments(r.len())?;
+            return Ok((0..n_seg).map(|s| r.start + s * hop).collect());
+        }
+        let longest = ranges.iter().map(|r| r.len()).max().unwrap_or(0);
+        if self.window_len > longest {
+            // The same checks of the window and overlap first, then the segment-aware refusal.
+            self.segments(self.window_len)?;
+            return Err(Error::data(format!(
+                "the window of {} samples is longer than every segment of the record (the \
+                 longest has {longest} samples); choose a shorter window or longer segments",
+                self.window_len
+            )));
+        }
+        let mut starts = Vec::new();
+        for r in ranges.iter().filter(|r| r.len() >= self.window_len) {
+            let n_seg = self.segments(r.len())?;
+            starts.extend((0..n_seg).map(|s| r.start + s * hop));
+        }
+        Ok(starts)
     }
 }
 
@@ -274,10 +302,28 @@ pub fn spectral_matrix(
     seg: &Segmenting,
     w: &[f64],
 ) -> Result<SpectralMatrix> {
+    let n = signals.first().map_or(0, |s| s.len());
+    spectral_matrix_in(signals, ts, seg, w, std::slice::from_ref(&(0..n)))
+}
+
+/// [`spectral_matrix`] averaged over the windows that lie wholly inside one of `ranges` (the
+/// segments of a record split at gaps, see [`Segmenting::window_starts`]).
+pub fn spectral_matrix_in(
+    signals: &[&[f64]],
+    ts: f64,
+    seg: &Segmenting,
+    w: &[f64],
+    ranges: &[Range<usize>],
+) -> Result<SpectralMatrix> {
     let p = signals.len();
     let Some(n) = signals.first().map(|s| s.len()) else {
         return Err(Error::Internal("spectral_matrix: no signals".into()));
     };
+    if ranges.iter().any(|r| r.start > r.end || r.end > n) {
+        return Err(Error::Internal(
+            "spectral_matrix: a segment lies outside the signals".into(),
+        ));
+    }
     if signals.iter().any(|s| s.len() != n) {
         return Err(Error::Internal(
             "spectral_matrix: signals of different lengths".into(),
@@ -296,9 +342,9 @@ pub fn spectral_matrix(
             ),
         ));
     }
-    let n_seg = seg.segments(n)?;
+    let starts = seg.window_starts(ranges)?;
+    let n_seg = starts.len();
     let l = seg.window_len;
-    let hop = l - seg.overlap;
     let win = hann_periodic(l);
     let s2: f64 = win.iter().map(|v| v * v).sum();
     let nfft = fft_size(2 * l - 1);
@@ -312,8 +358,8 @@ pub fn spectral_matrix(
     let mut spec: Vec<Vec<Complex64>> = vec![vec![zero; nb]; p];
     let pairs: Vec<(usize, usize)> = (0..p).flat_map(|i| (i..p).map(move |j| (i, j))).collect();
     let mut acc: Vec<Vec<Complex64>> = vec![vec![zero; nb]; pairs.len()];
-    for s in 0..n_seg {
-        let r = s * hop..s * hop + l;
+    for &start in &starts {
+        let r = start..start + l;
         for (sig, out) in signals.iter().zip(spec.iter_mut()) {
             detrend_into(&sig[r.clone()], seg.detrend, &mut buf);
             buf[..l].iter_mut().zip(&win).for_each(|(v, wv)| *v *= wv);

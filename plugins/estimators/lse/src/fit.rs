@@ -165,6 +165,23 @@ impl Lse {
         if self.derivative == Derivative::Svf {
             check_bandwidth(self.lambda, data.sample_time, &mut warnings)?;
         }
+        if data.segments().len() > 1 && self.derivative == Derivative::Svf {
+            let order = match self.model {
+                LseModel::Altitude => 2,
+                LseModel::Ct => self.n,
+            };
+            let skip = transient_samples(order, self.lambda, data.sample_time);
+            let short = data.segments().iter().filter(|s| s.len <= skip).count();
+            if short > 0 {
+                warnings.push(format!(
+                    "{short} of the {} segments are no longer than the filter transient \
+                     ({skip} samples at lambda = {} rad/s) and add no rows; raise lambda to use \
+                     them",
+                    data.segments().len(),
+                    self.lambda
+                ));
+            }
+        }
         let mut fit = match (self.model, self.derivative) {
             (LseModel::Altitude, Derivative::Svf) => self.altitude_svf(data, ctx)?,
             (LseModel::Altitude, d) => self.altitude_differences(data, d, ctx)?,
@@ -209,38 +226,44 @@ impl Lse {
         let skip = transient_samples(2, lambda, ts);
         let l2 = lambda * lambda;
         let columns = altitude_columns(self.g.is_some(), l2, lambda);
-        check_rows(data.len(), skip, columns.len(), Some(lambda))?;
+        check_segment_rows(data, skip, 0, columns.len(), Some(lambda))?;
         let y = &data.output;
         let u = &data.inputs[0];
-        // z enters only through derivatives: shifting it by z(0) shrinks the initial transient.
-        let z0 = y[0];
-        let (mut sz, mut su, mut s1) = (
-            SvfState::default(),
-            SvfState::default(),
-            SvfState::default(),
-        );
         let (mut oz, mut ou, mut o1) = ([0.0; 3], [0.0; 3], [0.0; 3]);
         let mut ls = LeastSquares::new(columns.len());
         let n = y.len();
-        for k in 0..n {
-            if k % CHECK_EVERY == 0 {
-                ctx.check()?;
-                ctx.progress(0.9 * k as f64 / n as f64, "filtering");
-            }
-            let zk = y[k] - z0;
-            let znext = y.get(k + 1).map_or(zk, |v| v - z0);
-            fz.outputs(&sz, zk, &mut oz);
-            fu.outputs(&su, u[k], &mut ou);
-            fu.outputs(&s1, 1.0, &mut o1);
-            if k >= skip {
-                match self.g {
-                    None => ls.push_row(&[ou[0], o1[0], -oz[1]], oz[2]),
-                    Some(g) => ls.push_row(&[ou[0], -oz[1]], oz[2] + g / l2 * o1[0]),
+        // Every segment is a separate experiment: the filters start from rest and the first
+        // `skip` samples of each are transient.
+        for seg in data.segments().iter().filter(|s| s.len > 0) {
+            let (a, b) = (seg.start, seg.end());
+            // z enters only through derivatives: shifting it by z(0) shrinks the initial
+            // transient.
+            let z0 = y[a];
+            let (mut sz, mut su, mut s1) = (
+                SvfState::default(),
+                SvfState::default(),
+                SvfState::default(),
+            );
+            for k in a..b {
+                if k % CHECK_EVERY == 0 {
+                    ctx.check()?;
+                    ctx.progress(0.9 * k as f64 / n as f64, "filtering");
                 }
+                let zk = y[k] - z0;
+                let znext = if k + 1 < b { y[k + 1] - z0 } else { zk };
+                fz.outputs(&sz, zk, &mut oz);
+                fu.outputs(&su, u[k], &mut ou);
+                fu.outputs(&s1, 1.0, &mut o1);
+                if k - a >= skip {
+                    match self.g {
+                        None => ls.push_row(&[ou[0], o1[0], -oz[1]], oz[2]),
+                        Some(g) => ls.push_row(&[ou[0], -oz[1]], oz[2] + g / l2 * o1[0]),
+                    }
+                }
+                fz.step(&mut sz, zk, znext);
+                fu.step(&mut su, u[k], u[k]);
+                fu.step(&mut s1, 1.0, 1.0);
             }
-            fz.step(&mut sz, zk, znext);
-            fu.step(&mut su, u[k], u[k]);
-            fu.step(&mut s1, 1.0, 1.0);
         }
         ctx.progress(0.9, "solving");
         let sol = solve(ls, &columns)?;
@@ -256,25 +279,27 @@ impl Lse {
     ) -> Result<FittedLse> {
         let ts = data.sample_time;
         let columns = altitude_columns(self.g.is_some(), 1.0, 1.0);
-        // Rows 1..=N-2: both neighbours are needed.
-        check_rows(data.len().saturating_sub(1), 1, columns.len(), None)?;
+        // Rows 1..=N-2 of every segment: both neighbours are needed, in the same segment.
+        check_segment_rows(data, 1, 1, columns.len(), None)?;
         let y = &data.output;
         let u = &data.inputs[0];
         let mut ls = LeastSquares::new(columns.len());
         let n = y.len();
-        for i in 1..n - 1 {
-            if i % CHECK_EVERY == 0 {
-                ctx.check()?;
-                ctx.progress(0.9 * i as f64 / n as f64, "differencing");
-            }
-            let dz = match derivative {
-                Derivative::Central => (y[i + 1] - y[i - 1]) / (2.0 * ts),
-                _ => (y[i] - y[i - 1]) / ts,
-            };
-            let ddz = (y[i + 1] - 2.0 * y[i] + y[i - 1]) / (ts * ts);
-            match self.g {
-                None => ls.push_row(&[u[i], 1.0, -dz], ddz),
-                Some(g) => ls.push_row(&[u[i], -dz], ddz + g),
+        for seg in data.segments().iter().filter(|s| s.len > 2) {
+            for i in seg.start + 1..seg.end() - 1 {
+                if i % CHECK_EVERY == 0 {
+                    ctx.check()?;
+                    ctx.progress(0.9 * i as f64 / n as f64, "differencing");
+                }
+                let dz = match derivative {
+                    Derivative::Central => (y[i + 1] - y[i - 1]) / (2.0 * ts),
+                    _ => (y[i] - y[i - 1]) / ts,
+                };
+                let ddz = (y[i + 1] - 2.0 * y[i] + y[i - 1]) / (ts * ts);
+                match self.g {
+                    None => ls.push_row(&[u[i], 1.0, -dz], ddz),
+                    Some(g) => ls.push_row(&[u[i], -dz], ddz + g),
+                }
             }
         }
         ctx.progress(0.9, "solving");
@@ -379,42 +404,46 @@ impl Lse {
                 ));
             }
         }
-        check_rows(data.len(), skip, columns.len(), Some(lambda))?;
+        check_segment_rows(data, skip, 0, columns.len(), Some(lambda))?;
         let ni = data.n_inputs();
         let y = &data.output;
-        let mut sy = SvfState::default();
-        let mut su = vec![SvfState::default(); ni];
         let mut oy = [0.0; MAX_ORDER + 1];
         let mut ou = [0.0; MAX_ORDER + 1];
         let mut phi = vec![0.0; columns.len()];
         let mut ls = LeastSquares::new(columns.len());
         let len = y.len();
-        for k in 0..len {
-            if k % CHECK_EVERY == 0 {
-                ctx.check()?;
-                ctx.progress(0.9 * k as f64 / len as f64, "filtering");
-            }
-            let keep = k >= skip;
-            fy.outputs(&sy, y[k], &mut oy);
-            if keep {
-                for j in 1..=n {
-                    phi[j - 1] = -oy[n - j];
+        // Filters from rest and `skip` transient samples in every segment.
+        for seg in data.segments() {
+            let (a, b) = (seg.start, seg.end());
+            let mut sy = SvfState::default();
+            let mut su = vec![SvfState::default(); ni];
+            for k in a..b {
+                if k % CHECK_EVERY == 0 {
+                    ctx.check()?;
+                    ctx.progress(0.9 * k as f64 / len as f64, "filtering");
                 }
-            }
-            for (i, (u, st)) in data.inputs.iter().zip(su.iter_mut()).enumerate() {
+                let keep = k - a >= skip;
+                fy.outputs(&sy, y[k], &mut oy);
                 if keep {
-                    fu.outputs(st, u[k], &mut ou);
-                    for l in 0..=m {
-                        phi[n + i * (m + 1) + l] = ou[m - l];
+                    for j in 1..=n {
+                        phi[j - 1] = -oy[n - j];
                     }
                 }
-                fu.step(st, u[k], u[k]);
+                for (i, (u, st)) in data.inputs.iter().zip(su.iter_mut()).enumerate() {
+                    if keep {
+                        fu.outputs(st, u[k], &mut ou);
+                        for l in 0..=m {
+                            phi[n + i * (m + 1) + l] = ou[m - l];
+                        }
+                    }
+                    fu.step(st, u[k], u[k]);
+                }
+                if keep {
+                    ls.push_row(&phi, oy[n]);
+                }
+                let ynext = if k + 1 < b { y[k + 1] } else { y[k] };
+                fy.step(&mut sy, y[k], ynext);
             }
-            if keep {
-                ls.push_row(&phi, oy[n]);
-            }
-            let ynext = y.get(k + 1).copied().unwrap_or(y[k]);
-            fy.step(&mut sy, y[k], ynext);
         }
         ctx.progress(0.9, "solving");
         let sol = solve(ls, &columns)?;
@@ -499,6 +528,46 @@ fn check_rows(len: usize, skip: usize, params: usize, lambda: Option<f64>) -> Re
                  longer window"
             )),
         });
+    }
+    Ok(())
+}
+
+/// [`check_rows`] over the segments of `data`: each loses its first `skip` samples to the
+/// filter transient and its last `edge` to a forward difference.
+fn check_segment_rows(
+    data: &Dataset,
+    skip: usize,
+    edge: usize,
+    params: usize,
+    lambda: Option<f64>,
+) -> Result<()> {
+    let segments = data.segments();
+    if segments.len() <= 1 {
+        return check_rows(data.len().saturating_sub(edge), skip, params, lambda);
+    }
+    let rows: usize = segments
+        .iter()
+        .map(|s| s.len.saturating_sub(skip + edge))
+        .sum();
+    if rows <= params {
+        let what = match lambda {
+            Some(l) => format!(
+                "after the {skip} samples of filter transient at the start of each (lambda = \
+                 {l} rad/s)"
+            ),
+            None => "after the end samples of each".to_string(),
+        };
+        return Err(Error::data(format!(
+            "the {} segments ({} samples) leave {rows} regression rows {what} for {params} \
+             parameters; use longer segments{}",
+            segments.len(),
+            data.len(),
+            if lambda.is_some() {
+                " or raise lambda"
+            } else {
+                ""
+            }
+        )));
     }
     Ok(())
 }

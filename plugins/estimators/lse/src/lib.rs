@@ -51,6 +51,11 @@
 //! and says what to do); `lambda` at or above the Nyquist frequency `pi/Ts` (a warning above a
 //! quarter of it); cancellation.
 //!
+//! Segments: a dataset in several segments (a log split at gaps, [`Dataset::segments`]) is
+//! fitted as separate experiments: filters restart from rest (and the altitude from its own
+//! first sample) in every segment, every segment loses its own transient, and differences
+//! never take a neighbour from another segment.
+//!
 //! Standard errors are the least-squares ones, `sqrt(diag(sigma2 (X^T X)^-1))`: they assume
 //! white equation errors, which filtered or differenced noise is not, so read them as a lower
 //! bound.
@@ -62,6 +67,9 @@
 pub mod fit;
 pub mod params;
 pub mod svf;
+
+#[cfg(test)]
+mod segment_tests;
 
 use sysid_core::{Dataset, Estimator, EstimatorInfo, FitContext, FittedModel, RawParams, Result};
 
