@@ -144,6 +144,10 @@ struct FitArgs {
     /// Fit only the longest segment flown in this flight mode (e.g. ALT_HOLD, POSCTL).
     #[arg(long)]
     mode: Option<String>,
+    /// Split at gaps longer than a few sample periods and fit the pieces as separate segments
+    /// (each with its own initial conditions and detrending) instead of refusing the window.
+    #[arg(long)]
+    split_gaps: bool,
     /// Grid period (s); default the output channel's median period. Also the sample time of a
     /// file without a time column.
     #[arg(long, allow_negative_numbers = true)]
@@ -221,6 +225,7 @@ fn fit(args: &FitArgs) -> Result<()> {
     };
     spec.input_interp = args.input_interp.into();
     spec.output_interp = args.output_interp.into();
+    spec.split_gaps = args.split_gaps;
     let validation = (args.validate_start.is_some() || args.validate_end.is_some())
         .then_some((args.validate_start, args.validate_end));
     let req = FitRequest {

@@ -507,3 +507,75 @@ fn freq_on_the_real_roll_axis_reports_coherence_and_an_honest_verdict() {
     eprintln!("log171 roll: J = {j:.1} ({verdict}), mean coherence {mean_coh:.3}");
     assert_eq!(r["model"]["kind"], "transfer_function");
 }
+
+/// Two runs of `y(k) = 1.5 y(k-1) - 0.7 y(k-2) + 0.5 u(k-1) + e(k)` (10 ms samples, 600 each)
+/// logged in one CSV file with a 10 s gap between them, the second run at another operating
+/// point (u + 1, y + 20).
+fn two_runs_csv(dir: &Path) -> PathBuf {
+    let mut text = String::from("time,u,y\n");
+    for (run, t0, du, dy) in [(0u64, 0.0, 0.0, 0.0), (1, 16.0, 1.0, 20.0)] {
+        let mut rng = sysid_core::signal::Rng::new(40 + run);
+        let u = rng.prbs(600, 1.0, 2);
+        let e = rng.white(600, 0.01);
+        let mut y = vec![0.0; 600];
+        for k in 0..600 {
+            if k >= 2 {
+                y[k] = 1.5 * y[k - 1] - 0.7 * y[k - 2] + 0.5 * u[k - 1] + e[k];
+            }
+            let t = t0 + k as f64 * 0.01;
+            text.push_str(&format!("{t},{},{}\n", u[k] + du, y[k] + dy));
+        }
+    }
+    write(dir, "two_runs.csv", &text)
+}
+
+#[test]
+fn a_gap_between_two_runs_is_refused_unless_split_gaps_fits_them_as_segments() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = two_runs_csv(dir.path());
+    let f = f.to_str().unwrap();
+    let base = [
+        "fit", f, "--method", "arx", "--input", "u", "--output", "y", "--param", "nb=1",
+    ];
+    let e = err_line(&base);
+    assert!(
+        e.contains("gap of 10.0100 s starting at t = 5.9900 s") && e.contains("--split-gaps"),
+        "{e}"
+    );
+    let mut args = base.to_vec();
+    args.extend(["--split-gaps", "--detrend", "mean", "--json"]);
+    let r = ok_json(&args);
+    assert_eq!(r["data"]["segments"], 2, "{}", r["data"]);
+    assert_eq!(r["data"]["samples"], 1200);
+    assert!((r["data"]["start"].as_f64().unwrap() - 0.0).abs() < 1e-9);
+    assert!((r["data"]["end"].as_f64().unwrap() - 21.99).abs() < 1e-6);
+    let a = r["model"]["a"].as_array().unwrap();
+    assert!(
+        (a[1].as_f64().unwrap() + 1.5).abs() < 0.01 && (a[2].as_f64().unwrap() - 0.7).abs() < 0.01,
+        "{a:?}"
+    );
+    let est = &r["metrics"]["estimation"];
+    // Each segment spends its first k0 = 2 samples on history.
+    assert_eq!(est["samples"], 2 * 598);
+    let segs = est["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), 2);
+    for (s, (t0, t1)) in segs.iter().zip([(0.0, 5.99), (16.0, 21.99)]) {
+        assert!((s["start"].as_f64().unwrap() - t0).abs() < 1e-6, "{s}");
+        assert!((s["end"].as_f64().unwrap() - t1).abs() < 1e-6, "{s}");
+        assert_eq!(s["samples"], 598);
+        assert!(s["fit_percent"].as_f64().unwrap() > 90.0, "{s}");
+        assert!(s["fit_percent_sim"].as_f64().unwrap() > 50.0, "{s}");
+    }
+    // The plotted times jump the gap: no sample lies inside it.
+    let t = r["series"]["fit_estimation"]["t"].as_array().unwrap();
+    assert!(t.iter().all(|t| {
+        let t = t.as_f64().unwrap();
+        t <= 5.99 + 1e-6 || t >= 16.0 - 1e-6
+    }));
+    // One run alone has one segment: the JSON keeps its usual shape.
+    let mut one = base.to_vec();
+    one.extend(["--end", "5.99", "--split-gaps", "--json"]);
+    let r = ok_json(&one);
+    assert!(r["data"].get("segments").is_none(), "{}", r["data"]);
+    assert!(r["metrics"]["estimation"].get("segments").is_none());
+}
