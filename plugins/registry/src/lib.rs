@@ -169,7 +169,8 @@ pub struct FitRequest {
     pub method: String,
     /// Raw parameters.
     pub params: RawParams,
-    /// Channels, grid and estimation window.
+    /// Channels, grid and estimation window; with `spec.split_gaps` a log's pieces between
+    /// gaps are fitted as separate segments (the validation window is split the same way).
     pub spec: DatasetSpec,
     /// Optional validation window `(start, end)`.
     pub validation: Option<(Option<f64>, Option<f64>)>,
