@@ -1,19 +1,35 @@
-//! Decoding throughput on the real PX4 logs, from memory.
+//! Decoding throughput on the real PX4 logs, from memory, and the cost of the output alone.
 //!
-//! `cargo bench -p sysid-format-ulog --bench decode`. Each iteration decodes the file as many
-//! times as it takes to reach 100 MB (sample.ulg: 25 x 4.05 MB = 101 MB);
-//! criterion reports the rate in bytes per second of input. About half of the time is page
-//! faults on the fresh output (13 MB of f64 for sample.ulg): glibc hands freed memory back
-//! to the kernel between iterations. For the steady state of a long-running process run with
+//! `cargo bench -p sysid-format-ulog --bench decode` (or `bench/ulog_vs_pyulog.sh`, which runs
+//! it next to pyulog). Each measured iteration decodes one file as many times as it takes to
+//! reach 100 MB (sample.ulg: 25 x 4.05 MB = 101 MB), dropping each log before the next, as a
+//! service decoding upload after upload would; criterion reports bytes of input per second.
+//! Concatenating ULog files does not make a valid log, so the bytes are decoded N times; the
+//! script also decodes one real 100 MB log built from sample.ulg.
+//!
+//! `ulog_output_floor` times only what every decoder returning [`sysid_core::Channel`]s must
+//! do: allocate and write the same f64 vectors (time and values per channel) as the decoded
+//! log has, nothing decoded. It bounds the decode throughput from above on this machine.
+//!
+//! With glibc's default settings most of both is the kernel handing out fresh pages: freed
+//! logs go back to the kernel between iterations (13.2 MB of output per sample.ulg). To see a
+//! process whose allocator keeps its memory, run with
 //! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
-/// Bytes decoded per measured iteration: each file is decoded as many times as it takes to
-/// reach this (a ULog file cannot be repeated into one valid, longer log by concatenation).
+/// Bytes decoded per measured iteration.
 const TARGET: usize = 100_000_000;
+
+const LOGS: [&str; 5] = [
+    "sample.ulg",
+    "sample_appended_multiple.ulg",
+    "sample_log_small.ulg",
+    "sample_logging_tagged_and_default_params.ulg",
+    "sample_px4_events.ulg",
+];
 
 fn read(name: &str) -> Vec<u8> {
     let path = format!(
@@ -23,16 +39,10 @@ fn read(name: &str) -> Vec<u8> {
     std::fs::read(path).unwrap()
 }
 
-fn bench(c: &mut Criterion) {
+fn decode(c: &mut Criterion) {
     let mut group = c.benchmark_group("ulog_decode");
     group.sample_size(10);
-    for name in [
-        "sample.ulg",
-        "sample_appended_multiple.ulg",
-        "sample_log_small.ulg",
-        "sample_logging_tagged_and_default_params.ulg",
-        "sample_px4_events.ulg",
-    ] {
+    for name in LOGS {
         let bytes = read(name);
         let repeat = TARGET.div_ceil(bytes.len());
         group.throughput(Throughput::Bytes((bytes.len() * repeat) as u64));
@@ -48,5 +58,30 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+fn output_floor(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ulog_output_floor");
+    group.sample_size(10);
+    let name = "sample.ulg";
+    let bytes = read(name);
+    let repeat = TARGET.div_ceil(bytes.len());
+    let lens: Vec<usize> = sysid_format_ulog::decode_bytes(&bytes)
+        .unwrap()
+        .channels
+        .iter()
+        .map(|c| c.len())
+        .collect();
+    group.throughput(Throughput::Bytes((bytes.len() * repeat) as u64));
+    group.bench_function(format!("{name} x{repeat}"), |b| {
+        b.iter(|| {
+            for _ in 0..repeat {
+                let out: Vec<(Vec<f64>, Vec<f64>)> =
+                    lens.iter().map(|&n| (vec![0.5; n], vec![1.5; n])).collect();
+                black_box(&out);
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, decode, output_floor);
 criterion_main!(benches);

@@ -1,22 +1,35 @@
-//! Decodes one ULog file streamed from disk and prints what came out: the tiny binary behind
-//! the peak-memory figures in `bench/ulog_vs_pyulog.sh` (`/usr/bin/time -v` reads its max RSS).
+//! Decodes one ULog file and prints what came out and how long decoding took: the tiny binary
+//! behind the peak-memory figures in `bench/ulog_vs_pyulog.sh` (`/usr/bin/time -v` reads its
+//! max RSS), also handy for profilers.
 //!
-//! `cargo run --release -p sysid-format-ulog --example ulog_decode -- FILE [REPEAT] [mem]`;
-//! with `REPEAT` > 1 the file is decoded that many times (for profilers), each log dropped
-//! before the next; with `mem` the file is read into memory once and decoded from there.
+//! `cargo run --release -p sysid-format-ulog --example ulog_decode -- FILE [OPTIONS]`
+//!
+//! | Option | Effect |
+//! |---|---|
+//! | `--repeat N` | decode N times (each log dropped before the next); the time printed is the median |
+//! | `--mem` | read the file into memory once and decode from there (default: stream it from disk through a 64 KiB `BufReader`, as `sysid` does) |
+//! | `--digest` | also print an FNV-1a digest of everything decoded, to check that two builds agree bit for bit |
 
 use std::process::ExitCode;
+use std::time::Instant;
 
-use sysid_core::{DecodeOptions, Decoder};
+use sysid_core::{DecodeOptions, Decoder, FlightLog, Result};
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let Some(path) = args.get(1) else {
-        eprintln!("usage: ulog_decode FILE [REPEAT]");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(path) = args.first().filter(|a| !a.starts_with("--")) else {
+        eprintln!("usage: ulog_decode FILE [--repeat N] [--mem] [--digest]");
         return ExitCode::from(2);
     };
-    let repeat: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
-    let in_memory = args.get(3).is_some_and(|a| a == "mem");
+    let repeat: usize = args
+        .iter()
+        .position(|a| a == "--repeat")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(1)
+        .max(1);
+    let in_memory = args.iter().any(|a| a == "--mem");
+    let want_digest = args.iter().any(|a| a == "--digest");
     let bytes = if in_memory {
         match std::fs::read(path) {
             Ok(b) => b,
@@ -28,51 +41,55 @@ fn main() -> ExitCode {
     } else {
         Vec::new()
     };
-    for i in 0..repeat {
-        if in_memory {
-            match sysid_format_ulog::decode_bytes(&bytes) {
-                Ok(log) => std::hint::black_box(log),
-                Err(e) => {
-                    eprintln!("{e}");
-                    return ExitCode::from(1);
-                }
-            };
-            continue;
-        }
-        let file = match std::fs::File::open(path) {
-            Ok(f) => f,
+    let mut seconds = Vec::with_capacity(repeat);
+    let mut last = None;
+    for _ in 0..repeat {
+        // Free the previous log first, as a caller that decodes one log after another.
+        drop(last.take());
+        let start = Instant::now();
+        let log = if in_memory {
+            sysid_format_ulog::decode_bytes(&bytes)
+        } else {
+            decode_file(path)
+        };
+        let log = match log {
+            Ok(log) => log,
             Err(e) => {
-                eprintln!("cannot open {path}: {e}");
+                eprintln!("{e}");
                 return ExitCode::from(1);
             }
         };
-        let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
-        let log =
-            match sysid_format_ulog::UlogDecoder.decode(&mut reader, &DecodeOptions::default()) {
-                Ok(log) => log,
-                Err(e) => {
-                    eprintln!("{e}");
-                    return ExitCode::from(1);
-                }
-            };
-        if i + 1 == repeat {
-            let samples: usize = log.channels.iter().map(|c| c.len()).sum();
-            println!(
-                "channels={} samples={} output_bytes={} warnings={} digest={:016x}",
-                log.channels.len(),
-                samples,
-                samples * 16,
-                log.warnings.len(),
-                digest(&log)
-            );
-        }
+        seconds.push(start.elapsed().as_secs_f64());
+        last = Some(log);
     }
+    let Some(log) = last else {
+        return ExitCode::from(1);
+    };
+    seconds.sort_by(f64::total_cmp);
+    let samples: usize = log.channels.iter().map(|c| c.len()).sum();
+    print!(
+        "channels={} samples={} output_bytes={} warnings={} decode_seconds_median={:.6}",
+        log.channels.len(),
+        samples,
+        samples * 16,
+        log.warnings.len(),
+        seconds[seconds.len() / 2]
+    );
+    if want_digest {
+        print!(" digest={:016x}", digest(&log));
+    }
+    println!();
     ExitCode::SUCCESS
 }
 
-/// FNV-1a over everything decoded (names, time and value bits, metadata, warnings), so two
-/// builds can be checked for identical output.
-fn digest(log: &sysid_core::FlightLog) -> u64 {
+fn decode_file(path: &str) -> Result<FlightLog> {
+    let file = std::fs::File::open(path)?;
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+    sysid_format_ulog::UlogDecoder.decode(&mut reader, &DecodeOptions::default())
+}
+
+/// FNV-1a over everything decoded (names, time and value bits, metadata, warnings).
+fn digest(log: &FlightLog) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     let mut eat = |b: &[u8]| {
         for x in b {
