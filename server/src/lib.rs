@@ -13,10 +13,14 @@ pub mod blobs;
 pub mod config;
 pub mod demo;
 pub mod error;
+pub mod grpc;
+pub mod http;
 pub mod metrics;
+pub mod serve;
 pub mod store;
 pub mod worker;
 
 pub use app::App;
 pub use config::Config;
 pub use error::{ApiError, ApiResult, Code};
+pub use serve::{ServeError, Stopping, serve};
