@@ -646,3 +646,113 @@ async fn uploads_over_grpc_and_http_store_bytes_once_and_an_interrupted_stream_s
     assert_eq!(vehicles, ["quad1", "quad2"], "{listed:?}");
     server.shutdown().await;
 }
+
+/// A self-signed P-256 certificate for 127.0.0.1 and localhost, valid until 2126. Made with
+/// `openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 36500
+/// -subj "/CN=sysid test" -addext "subjectAltName=IP:127.0.0.1,DNS:localhost"
+/// -addext "basicConstraints=critical,CA:FALSE"`. Test use only.
+const TEST_CERT: &str = "\
+-----BEGIN CERTIFICATE-----
+MIIBmTCCAUCgAwIBAgIUclrJ7PU0fXgGkryE5EVuXWPUI8kwCgYIKoZIzj0EAwIw
+FTETMBEGA1UEAwwKc3lzaWQgdGVzdDAgFw0yNjEyMTMwOTUzMzdaGA8yMTI2MTEx
+OTA5NTMzN1owFTETMBEGA1UEAwwKc3lzaWQgdGVzdDBZMBMGByqGSM49AgEGCCqG
+SM49AwEHA0IABGRqB67w7vmf/pDqFvaM+omGfiqdWKmvolD6don7ZqhisRdPchGi
+Tt1iIPecWwvu/BD87+yESok+srTURCZrcd2jbDBqMB0GA1UdDgQWBBQi8C2D+Q72
+Fdb4eLs0u23bUuwedTAfBgNVHSMEGDAWgBQi8C2D+Q72Fdb4eLs0u23bUuwedTAa
+BgNVHREEEzARhwR/AAABgglsb2NhbGhvc3QwDAYDVR0TAQH/BAIwADAKBggqhkjO
+PQQDAgNHADBEAiA0Fmnb+rTeRtAiPIya7H30W8CrKlj1F0TLYjGDAYwDtgIgDHVz
+4cTaeK7eN8hCv/ikpKZYV9lrx62HYkeLokxKH0Y=
+-----END CERTIFICATE-----
+";
+
+/// The private key of [`TEST_CERT`].
+const TEST_KEY: &str = "\
+-----BEGIN PRIVATE KEY-----
+MIGHAgEAMBMGByqGSM49AgEGCCqGSM49AwEHBG0wawIBAQQgjW7EXhonKKzemxnZ
+q5JqaQhWKddmeSLcixHp0zgVqoChRANCAARkageu8O75n/6Q6hb2jPqJhn4qnVip
+r6JQ+naJ+2aoYrEXT3IRok7dYiD3nFsL7vwQ/O/shEqJPrK01EQma3Hd
+-----END PRIVATE KEY-----
+";
+
+#[tokio::test]
+async fn with_a_certificate_configured_the_server_speaks_tls_to_the_client_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let cert = dir.path().join("cert.pem");
+    let key = dir.path().join("key.pem");
+    std::fs::write(&cert, TEST_CERT).unwrap();
+    std::fs::write(&key, TEST_KEY).unwrap();
+    let app = App::open(Config {
+        data_dir: dir.path().join("data"),
+        workers: 1,
+        tls_cert: Some(cert),
+        tls_key: Some(key),
+        ..Config::default()
+    })
+    .await
+    .unwrap();
+    let token = app
+        .bootstrap_token("tls", Role::Read, "test")
+        .await
+        .unwrap()
+        .token;
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (stop, stopped) = oneshot::channel::<()>();
+    let task = tokio::spawn(sysid_server::serve(app, listener, async move {
+        let _ = stopped.await;
+    }));
+
+    let options = sysid_client::remote::ClientOptions {
+        ca_certificate_pem: Some(TEST_CERT.as_bytes().to_vec()),
+        ..Default::default()
+    };
+    let client = sysid_client::remote::Client::connect_with(
+        &format!("https://127.0.0.1:{}", addr.port()),
+        &token,
+        &options,
+    )
+    .await
+    .unwrap();
+    let estimators = client
+        .list_estimators(pb::ListEstimatorsRequest {})
+        .await
+        .unwrap();
+    assert_eq!(estimators.estimators.len(), 5);
+
+    // Plain text on the TLS port gets no HTTP answer.
+    let r = http(addr, "GET", "/healthz", None, b"").await;
+    assert!(r.map(|r| r.status != 200).unwrap_or(true));
+
+    // A client that does not trust the certificate is refused before any call.
+    let untrusted = Client::connect(&format!("https://127.0.0.1:{}", addr.port()), &token).await;
+    assert!(
+        matches!(untrusted, Err(ClientError::Unreachable { .. })),
+        "an untrusted certificate was accepted"
+    );
+
+    let _ = stop.send(());
+    tokio::time::timeout(Duration::from_secs(20), task)
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap();
+}
+
+#[tokio::test]
+async fn a_missing_certificate_file_is_a_startup_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let app = App::open(Config {
+        data_dir: dir.path().into(),
+        tls_cert: Some(dir.path().join("nope.pem")),
+        tls_key: Some(dir.path().join("nope.key")),
+        ..Config::default()
+    })
+    .await
+    .unwrap();
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let err = sysid_server::serve(app, listener, async {})
+        .await
+        .unwrap_err();
+    assert!(matches!(err, ServeError::Tls { .. }), "{err:?}");
+    assert!(err.to_string().contains("nope.pem"), "{err}");
+}
