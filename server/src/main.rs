@@ -140,12 +140,11 @@ async fn serve(config: Config, demo: bool) -> Result<()> {
         .with_context(|| format!("cannot listen on {listen}; is another server running there? choose another address with --listen"))?;
     let addr = listener.local_addr()?;
     let app = App::open(config).await?;
-    // TODO(serve): replaced by sysid_server::serve::serve once the transport lands.
-    let server = tokio::spawn(async move {
-        let _ = listener;
-        shutdown_signal().await;
-        Ok::<(), anyhow::Error>(())
-    });
+    let server = tokio::spawn(sysid_server::serve::serve(
+        app.clone(),
+        listener,
+        shutdown_signal(),
+    ));
     tracing::info!(%addr, data_dir = %data_dir.display(), "sysid-server listening (gRPC and HTTP)");
     if demo {
         eprintln!("loading the demo fleet (uploading and identifying the bundled logs)...");

@@ -29,3 +29,27 @@ pub async fn open(path: &Path) -> Result<SqlitePool, sqlx::Error> {
     sqlx::migrate!("../migrations").run(&pool).await?;
     Ok(pool)
 }
+
+/// Tables of the schema, for [`count_rows`].
+pub const TABLES: &[&str] = &[
+    "fleets",
+    "tokens",
+    "vehicles",
+    "blobs",
+    "logs",
+    "jobs",
+    "models",
+    "model_parameters",
+    "model_metrics",
+    "drift",
+];
+
+/// Rows in `table` (one of [`TABLES`]; anything else is refused, never interpolated).
+pub async fn count_rows(pool: &SqlitePool, table: &str) -> Result<i64, sqlx::Error> {
+    let Some(table) = TABLES.iter().find(|t| **t == table) else {
+        return Err(sqlx::Error::Protocol(format!("unknown table `{table}`")));
+    };
+    sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
+        .fetch_one(pool)
+        .await
+}

@@ -153,8 +153,3 @@ pub fn now_rfc3339() -> String {
 pub fn now_ms() -> i64 {
     (time::OffsetDateTime::now_utc().unix_timestamp_nanos() / 1_000_000) as i64
 }
-
-/// Placeholder error of calls whose implementation has not landed yet.
-pub(crate) fn unimplemented(call: &str) -> ApiError {
-    ApiError::new(Code::Unavailable, format!("{call} is not implemented yet"))
-}
