@@ -136,8 +136,10 @@ pub struct DemoRow {
     pub state: String,
     /// Model version when the job succeeded.
     pub version: Option<u32>,
-    /// Estimation fit percent (simulation where the report has it, else prediction).
+    /// Estimation fit percent of the one-step prediction.
     pub fit_percent: Option<f64>,
+    /// Estimation fit percent of the pure simulation (where the report has it).
+    pub fit_percent_sim: Option<f64>,
     /// The job's error, if it failed.
     pub error: String,
 }
@@ -188,6 +190,7 @@ pub async fn load(app: &App) -> ApiResult<(String, Vec<DemoRow>)> {
             state: state_name(done.state).into(),
             version: None,
             fit_percent: None,
+            fit_percent_sim: None,
             error: done.error.clone(),
         };
         if !done.model_id.is_empty() {
@@ -200,7 +203,7 @@ pub async fn load(app: &App) -> ApiResult<(String, Vec<DemoRow>)> {
                 )
                 .await?;
             row.version = Some(model.version);
-            row.fit_percent = fit_percent(&model.report_json);
+            (row.fit_percent, row.fit_percent_sim) = fit_percent(&model.report_json);
         }
         rows.push(row);
     }
@@ -295,26 +298,33 @@ fn state_name(state: i32) -> &'static str {
     }
 }
 
-fn fit_percent(report_json: &str) -> Option<f64> {
-    let v: serde_json::Value = serde_json::from_str(report_json).ok()?;
+/// Prediction and simulation fit percent of the estimation window.
+fn fit_percent(report_json: &str) -> (Option<f64>, Option<f64>) {
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(report_json) else {
+        return (None, None);
+    };
     let est = &v["metrics"]["estimation"];
-    est["fit_percent_sim"]
-        .as_f64()
-        .or_else(|| est["fit_percent"].as_f64())
+    (est["fit_percent"].as_f64(), est["fit_percent_sim"].as_f64())
 }
 
 /// The summary table the demo prints.
 pub fn table(rows: &[DemoRow]) -> String {
     let mut out = format!(
-        "{:<12} {:<14} {:<10} {:<10} {:>7} {:>10}\n",
-        "vehicle", "model", "estimator", "state", "version", "fit %"
+        "{:<12} {:<14} {:<10} {:<10} {:>7} {:>11} {:>10}\n",
+        "vehicle", "model", "estimator", "state", "version", "fit % pred", "fit % sim"
     );
     for r in rows {
         let version = r.version.map_or("-".to_string(), |v| v.to_string());
-        let fit = r.fit_percent.map_or("-".to_string(), |f| format!("{f:.1}"));
+        let pct = |f: Option<f64>| f.map_or("-".to_string(), |f| format!("{f:.1}"));
         out.push_str(&format!(
-            "{:<12} {:<14} {:<10} {:<10} {:>7} {:>10}\n",
-            r.vehicle, r.name, r.estimator, r.state, version, fit
+            "{:<12} {:<14} {:<10} {:<10} {:>7} {:>11} {:>10}\n",
+            r.vehicle,
+            r.name,
+            r.estimator,
+            r.state,
+            version,
+            pct(r.fit_percent),
+            pct(r.fit_percent_sim)
         ));
         if !r.error.is_empty() {
             out.push_str(&format!("    error: {}\n", r.error));
