@@ -47,23 +47,11 @@ use jobrow::JobRow;
 /// The fit step: the plugin pipeline in production, a stand-in in tests.
 pub(crate) type FitFn = fn(&FlightLog, &FitRequest, &FitContext) -> sysid_core::Result<FitReport>;
 
-/// Where a worker gets a job's decoded log.
-#[derive(Clone)]
-pub(crate) enum LogSource {
-    /// The log store ([`App::load_log`]).
-    Store,
-    /// This log for every job (tests that build a log in memory).
-    #[allow(dead_code)]
-    Fixed(Arc<FlightLog>),
-}
-
 /// Knobs of the claim loop that are not configuration (tests shorten them).
 #[derive(Clone)]
 pub(crate) struct WorkerOptions {
     /// The fit step.
     pub fit: FitFn,
-    /// Where logs come from.
-    pub logs: LogSource,
     /// How long an idle loop sleeps before looking for claimable jobs again (other processes'
     /// submissions and expired leases are found this way; this process's submissions wake it
     /// at once).
@@ -78,7 +66,6 @@ impl Default for WorkerOptions {
     fn default() -> Self {
         WorkerOptions {
             fit: sysid_plugins::fit,
-            logs: LogSource::Store,
             poll: Duration::from_millis(250),
             grace: Duration::from_secs(10),
             progress_every: Duration::from_millis(250),
@@ -417,11 +404,7 @@ async fn attempt(
         Ok(req) => req,
         Err(e) => return Outcome::Failed(e.message),
     };
-    let log = match &options.logs {
-        LogSource::Store => app.load_log(job.fleet_id, &job.log_id).await,
-        LogSource::Fixed(log) => Ok(log.clone()),
-    };
-    let log = match log {
+    let log = match app.load_log(job.fleet_id, &job.log_id).await {
         Ok(log) => log,
         Err(e) if deterministic(e.code) => {
             return Outcome::Failed(format!("cannot load log `{}`: {e}", job.log_id));

@@ -160,26 +160,6 @@ fn prepare_error(e: sysid_core::Error, in_validation: bool) -> ApiError {
 impl App {
     /// Validates and queues a job.
     pub async fn submit_job(&self, p: &Principal, req: pb::SubmitJobRequest) -> ApiResult<pb::Job> {
-        self.submit(p, req, None).await
-    }
-
-    /// [`App::submit_job`] with the decoded log given instead of loaded (tests).
-    #[cfg(test)]
-    pub(crate) async fn submit_job_with_log(
-        &self,
-        p: &Principal,
-        req: pb::SubmitJobRequest,
-        log: Arc<FlightLog>,
-    ) -> ApiResult<pb::Job> {
-        self.submit(p, req, Some(log)).await
-    }
-
-    async fn submit(
-        &self,
-        p: &Principal,
-        req: pb::SubmitJobRequest,
-        log: Option<Arc<FlightLog>>,
-    ) -> ApiResult<pb::Job> {
         p.require(Role::Write)?;
         let db = &self.inner.db;
         if req.log_id.is_empty() {
@@ -285,10 +265,7 @@ impl App {
             )?,
             detrend: parse_detrend(req.detrend.as_deref())?,
         };
-        let log = match log {
-            Some(log) => log,
-            None => self.load_log(p.fleet_id, &req.log_id).await?,
-        };
+        let log = self.load_log(p.fleet_id, &req.log_id).await?;
         for (i, input) in req.inputs.iter().enumerate() {
             ChannelExpr::parse(input, &log)
                 .map_err(|e| plugin_error(e).with_field(format!("inputs[{i}]")))?;

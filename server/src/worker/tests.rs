@@ -10,15 +10,15 @@ use sysid_core::{FitContext, FitReport, FlightLog};
 use sysid_plugins::FitRequest;
 use tokio::sync::watch;
 
+use super::WorkerOptions;
 use super::jobrow;
-use super::{LogSource, WorkerOptions};
 use crate::app::{App, now_ms, now_rfc3339, pb};
 use crate::auth::{Principal, Role};
 use crate::config::Config;
 use crate::error::Code;
 
-/// The dryer data as a CSV log with columns `t,u,y` (Ts = 0.08 s, 1000 rows, 0..79.92 s).
-fn dryer() -> Arc<FlightLog> {
+/// The dryer data as a CSV file with columns `t,u,y` (Ts = 0.08 s, 1000 rows, 0..79.92 s).
+fn dryer_csv() -> Vec<u8> {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../tests/fixtures/daisy/dryer.dat"
@@ -30,8 +30,7 @@ fn dryer() -> Arc<FlightLog> {
         let (u, y) = (cols.next().unwrap(), cols.next().unwrap());
         csv.push_str(&format!("{},{u},{y}\n", k as f64 * 0.08));
     }
-    let log = sysid_plugins::decode_bytes(csv.as_bytes(), Some("csv"), &Default::default());
-    Arc::new(log.unwrap())
+    csv.into_bytes()
 }
 
 /// One entry of `history_json`.
@@ -48,15 +47,17 @@ struct Attempt {
 
 struct Env {
     app: App,
+    /// A write token of fleet `f`.
     p: Principal,
-    log: Arc<FlightLog>,
+    /// A write token of another fleet, `g`.
+    other: Principal,
     log_id: String,
     _dir: Arc<tempfile::TempDir>,
 }
 
 impl Env {
-    /// An app with a fleet `f`, vehicles `drone-1` and `drone-2`, and the dryer log stored as
-    /// `log-1` of `drone-1` (rows written directly: the upload path is not under test here).
+    /// An app with a fleet `f` whose vehicle `drone-1` has the dryer log uploaded, and a
+    /// second vehicle `drone-2`; and a fleet `g`.
     async fn new(tweak: impl FnOnce(&mut Config)) -> Env {
         let dir = Arc::new(tempfile::tempdir().unwrap());
         let mut config = Config {
@@ -66,50 +67,40 @@ impl Env {
         };
         tweak(&mut config);
         let app = App::open(config).await.unwrap();
-        let now = now_rfc3339();
-        let db = app.db();
-        sqlx::query("INSERT INTO fleets (id, name, created_at) VALUES (1, 'f', ?)")
-            .bind(&now)
-            .execute(db)
-            .await
-            .unwrap();
-        for (id, name) in [(1, "drone-1"), (2, "drone-2")] {
-            sqlx::query(
-                "INSERT INTO vehicles (id, fleet_id, name, created_at) VALUES (?, 1, ?, ?)",
-            )
-            .bind(id)
-            .bind(name)
-            .bind(&now)
-            .execute(db)
-            .await
-            .unwrap();
+        let mut principals = Vec::new();
+        for fleet in ["f", "g"] {
+            let token = app.bootstrap_token(fleet, Role::Write, "").await.unwrap();
+            principals.push(app.authenticate(Some(&token.token)).await.unwrap());
         }
-        sqlx::query("INSERT INTO blobs (sha256, bytes, created_at) VALUES ('abc', 1, ?)")
-            .bind(&now)
-            .execute(db)
-            .await
-            .unwrap();
-        sqlx::query(
-            "INSERT INTO logs (id, fleet_id, vehicle_id, sha256, file_name, format, bytes, \
-             uploaded_at, start_s, end_s, channel_count) \
-             VALUES ('log-1', 1, 1, 'abc', 'dryer.csv', 'csv', 1, ?, 0, 79.92, 2)",
-        )
-        .bind(&now)
-        .execute(db)
-        .await
-        .unwrap();
+        let other = principals.pop().unwrap();
+        let p = principals.pop().unwrap();
+        let bytes = dryer_csv();
+        let meta = pb::UploadMetadata {
+            vehicle: "drone-1".into(),
+            file_name: "dryer.csv".into(),
+            size: bytes.len() as u64,
+            sha256: hex::encode(<sha2::Sha256 as sha2::Digest>::digest(&bytes)),
+            format: String::new(),
+        };
+        let chunks = futures::stream::iter([Ok(bytes::Bytes::from(bytes))]);
+        let log_id = app.upload_log(&p, meta, chunks).await.unwrap().log_id;
+        app.ensure_vehicle(p.fleet_id, "drone-2").await.unwrap();
         Env {
             app,
-            p: Principal {
-                fleet_id: 1,
-                fleet: "f".into(),
-                role: Role::Write,
-                token_id: "t".into(),
-            },
-            log: dryer(),
-            log_id: "log-1".into(),
+            p,
+            other,
+            log_id,
             _dir: dir,
         }
+    }
+
+    async fn vehicle_id(&self, name: &str) -> i64 {
+        sqlx::query_scalar("SELECT id FROM vehicles WHERE fleet_id = ? AND name = ?")
+            .bind(self.p.fleet_id)
+            .bind(name)
+            .fetch_one(self.app.db())
+            .await
+            .unwrap()
     }
 
     /// A second app on the same data directory (another server process).
@@ -119,7 +110,6 @@ impl Env {
 
     fn options(&self) -> WorkerOptions {
         WorkerOptions {
-            logs: LogSource::Fixed(self.log.clone()),
             poll: Duration::from_millis(20),
             progress_every: Duration::from_millis(20),
             ..WorkerOptions::default()
@@ -142,9 +132,7 @@ impl Env {
     }
 
     async fn submit(&self, req: pb::SubmitJobRequest) -> crate::error::ApiResult<pb::Job> {
-        self.app
-            .submit_job_with_log(&self.p, req, self.log.clone())
-            .await
+        self.app.submit_job(&self.p, req).await
     }
 
     async fn job(&self, id: &str) -> pb::Job {
@@ -411,21 +399,9 @@ async fn submission_needs_a_write_token() {
         role: Role::Read,
         ..env.p.clone()
     };
-    let e = env
-        .app
-        .submit_job_with_log(&reader, env.arx(), env.log.clone())
-        .await
-        .unwrap_err();
+    let e = env.app.submit_job(&reader, env.arx()).await.unwrap_err();
     assert_eq!(e.code, Code::PermissionDenied);
-    let other_fleet = Principal {
-        fleet_id: 2,
-        ..env.p.clone()
-    };
-    let e = env
-        .app
-        .submit_job_with_log(&other_fleet, env.arx(), env.log.clone())
-        .await
-        .unwrap_err();
+    let e = env.app.submit_job(&env.other, env.arx()).await.unwrap_err();
     assert_eq!(
         (e.code, e.field.as_deref()),
         (Code::NotFound, Some("log_id"))
@@ -931,7 +907,10 @@ async fn two_processes_on_one_data_directory_write_exactly_one_model_per_job() {
         .await,
         12
     );
-    for vehicle in [1, 2] {
+    for vehicle in [
+        env.vehicle_id("drone-1").await,
+        env.vehicle_id("drone-2").await,
+    ] {
         let versions: Vec<i64> =
             sqlx::query_scalar("SELECT version FROM models WHERE vehicle_id = ? ORDER BY version")
                 .bind(vehicle)
@@ -964,7 +943,8 @@ async fn a_commit_under_a_lost_lease_writes_nothing() {
         .unwrap()
         .unwrap();
     let req = row.request().unwrap();
-    let report = sysid_plugins::fit(&env.log, &req.fit_request(), &FitContext::default()).unwrap();
+    let log = env.app.load_log(env.p.fleet_id, &env.log_id).await.unwrap();
+    let report = sysid_plugins::fit(&log, &req.fit_request(), &FitContext::default()).unwrap();
     let committed = super::commit_report(&env.app, &row, "someone-else/2", &req, &report)
         .await
         .unwrap();
@@ -1105,10 +1085,7 @@ async fn jobs_list_newest_first_in_pages_filtered_by_state_and_vehicle() {
         .await
         .unwrap_err();
     assert_eq!(e.field.as_deref(), Some("page.cursor"));
-    let other = Principal {
-        fleet_id: 2,
-        ..env.p.clone()
-    };
+    let other = env.other.clone();
     let none = env
         .app
         .list_jobs(&other, pb::ListJobsRequest::default())
@@ -1132,10 +1109,7 @@ async fn jobs_list_newest_first_in_pages_filtered_by_state_and_vehicle() {
 async fn another_fleet_can_neither_see_nor_cancel_a_job() {
     let env = Env::new(|_| {}).await;
     let job = env.submit(env.arx()).await.unwrap();
-    let other = Principal {
-        fleet_id: 2,
-        ..env.p.clone()
-    };
+    let other = env.other.clone();
     let e = env
         .app
         .get_job(
