@@ -1,13 +1,14 @@
 //! `sysid`: identify drone dynamics from flight logs.
 //!
-//! Local commands (`channels`, `fit`, `estimators`) need no server. Remote commands arrive
-//! with the server issue.
+//! Local commands (`channels`, `fit`, `convert`, `estimators`) need no server. The remote
+//! commands (`login`, `upload`, `identify`, `jobs`, `models`, `vehicles`, `fleet`) live in
+//! [`sysid_client::cmd_remote`].
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use sysid_core::{DatasetSpec, DecodeOptions, Detrend, FitContext, Interp, RawParams, Window};
 use sysid_plugins::FitRequest;
 
@@ -35,6 +36,13 @@ enum Command {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+    },
+    #[command(flatten)]
+    Remote(sysid_client::cmd_remote::RemoteCommand),
+    /// Print a shell completion script (e.g. `sysid completions bash > /etc/bash_completion.d/sysid`).
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
     },
 }
 
@@ -298,13 +306,28 @@ fn estimators(json: bool) -> Result<()> {
     Ok(())
 }
 
+fn completions(shell: clap_complete::Shell) -> Result<()> {
+    let mut out = Vec::new();
+    clap_complete::generate(shell, &mut Cli::command(), "sysid", &mut out);
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(&out).and_then(|()| stdout.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(anyhow::anyhow!("cannot write to stdout: {e}"))
+        }
+        _ => Ok(()),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match &cli.command {
-        Command::Channels(a) => channels(a),
-        Command::Fit(a) => fit(a),
-        Command::Convert(a) => convert(a),
-        Command::Estimators { json } => estimators(*json),
+    let result = match cli.command {
+        Command::Channels(a) => channels(&a),
+        Command::Fit(a) => fit(&a),
+        Command::Convert(a) => convert(&a),
+        Command::Estimators { json } => estimators(json),
+        Command::Remote(cmd) => sysid_client::cmd_remote::run(cmd),
+        Command::Completions { shell } => completions(shell),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
