@@ -18,6 +18,7 @@ pub mod http;
 pub mod metrics;
 pub mod serve;
 pub mod store;
+pub mod web;
 pub mod worker;
 
 pub use app::App;
