@@ -951,12 +951,7 @@ async fn healthz(State(ctx): State<Ctx>) -> (StatusCode, String) {
 #[utoipa::path(get, path = "/metrics", tag = "operations", security(()),
     responses((status = 200, description = "metrics", content_type = "application/openmetrics-text", body = String)))]
 async fn metrics(State(ctx): State<Ctx>) -> Response {
-    // TODO: `App::job_counts` (the same query) once the jobs calls land.
-    let counts =
-        sqlx::query_as::<_, (String, i64)>("SELECT state, COUNT(*) FROM jobs GROUP BY state")
-            .fetch_all(ctx.app.db())
-            .await;
-    match counts {
+    match ctx.app.job_counts().await {
         Ok(counts) => ctx.app.metrics().set_job_counts(&counts),
         Err(e) => tracing::warn!(error = %e, "cannot count jobs for /metrics"),
     }

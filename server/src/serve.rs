@@ -203,6 +203,7 @@ pub fn router(
     grpc_routes = grpc::add_service(grpc_routes, reflection().build_v1alpha()?);
     Ok(grpc_routes
         .merge(crate::http::router_with(app.clone(), stopping))
+        .merge(crate::web::router(app.clone()))
         .fallback(fallback)
         .layer(axum::middleware::from_fn_with_state(app, observe)))
 }
