@@ -428,8 +428,25 @@ async fn the_stored_request_resolves_every_default() {
         .await
         .unwrap();
     assert_eq!(seq, [1]);
-    env.submit(env.arx()).await.unwrap();
+    // Explicit choices are kept as given.
+    let mut req = env.arx();
+    req.split_gaps = true;
+    req.detrend = Some("none".into());
+    req.input_interp = Some("linear".into());
+    req.sample_time = Some(0.16);
+    let job = env.submit(req).await.unwrap();
     assert_eq!(env.count("SELECT MAX(seq) FROM jobs").await, 2);
+    let json: String = sqlx::query_scalar("SELECT request_json FROM jobs WHERE id = ?")
+        .bind(&job.job_id)
+        .fetch_one(env.app.db())
+        .await
+        .unwrap();
+    let stored: jobrow::StoredRequest = serde_json::from_str(&json).unwrap();
+    let spec = stored.fit_request().spec;
+    assert!(spec.split_gaps);
+    assert_eq!(spec.detrend, sysid_core::Detrend::None);
+    assert_eq!(spec.input_interp, sysid_core::Interp::Linear);
+    assert_eq!(spec.sample_time, Some(0.16));
 }
 
 #[tokio::test]
