@@ -9,6 +9,11 @@
 //! | `--repeat N` | decode N times (each log dropped before the next); the time printed is the median |
 //! | `--mem` | read the file into memory once and decode from there (default: stream it from disk through a 64 KiB `BufReader`, as `sysid` does) |
 //! | `--digest` | also print an FNV-1a digest of everything decoded, to check that two builds agree bit for bit |
+//!
+//! Besides the wall-clock time (median per decode) it prints the CPU time per decode (the
+//! mean, from `/proc/self/schedstat` before and after all of them: the kernel updates it
+//! every few milliseconds), which stays meaningful on a shared machine where the process
+//! waits for a core.
 
 use std::process::ExitCode;
 use std::time::Instant;
@@ -42,6 +47,7 @@ fn main() -> ExitCode {
         Vec::new()
     };
     let mut seconds = Vec::with_capacity(repeat);
+    let cpu_start = cpu_ns();
     let mut last = None;
     for _ in 0..repeat {
         // Free the previous log first, as a caller that decodes one log after another.
@@ -65,6 +71,10 @@ fn main() -> ExitCode {
     let Some(log) = last else {
         return ExitCode::from(1);
     };
+    // Taken before the last log is dropped, like the wall-clock times.
+    let cpu = cpu_start
+        .zip(cpu_ns())
+        .map(|(a, b)| b.saturating_sub(a) as f64 / 1e9 / repeat as f64);
     seconds.sort_by(f64::total_cmp);
     let samples: usize = log.channels.iter().map(|c| c.len()).sum();
     print!(
@@ -75,11 +85,20 @@ fn main() -> ExitCode {
         log.warnings.len(),
         seconds[seconds.len() / 2]
     );
+    if let Some(c) = cpu {
+        print!(" cpu_seconds_mean={c:.6}");
+    }
     if want_digest {
         print!(" digest={:016x}", digest(&log));
     }
     println!();
     ExitCode::SUCCESS
+}
+
+/// Nanoseconds this thread has run on a CPU, if the kernel reports it.
+fn cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
 }
 
 fn decode_file(path: &str) -> Result<FlightLog> {
