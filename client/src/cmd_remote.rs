@@ -134,7 +134,7 @@ pub struct IdentifyArgs {
     /// Grid period (s); default the output channel's median period.
     #[arg(long, allow_negative_numbers = true)]
     ts: Option<f64>,
-    /// Trend removed before fitting [default: the server's, mean].
+    /// Trend removed before fitting [default: none, as `sysid fit`].
     #[arg(long, value_parser = ["none", "mean", "linear"])]
     detrend: Option<String>,
     /// How inputs are carried onto the grid [default: zoh].

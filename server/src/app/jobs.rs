@@ -102,8 +102,8 @@ fn parse_interp(field: &str, value: Option<&str>, default: Interp) -> ApiResult<
 
 fn parse_detrend(value: Option<&str>) -> ApiResult<Detrend> {
     match value.map(str::trim) {
-        None | Some("") | Some("mean") => Ok(Detrend::Mean),
-        Some("none") => Ok(Detrend::None),
+        None | Some("") | Some("none") => Ok(Detrend::None),
+        Some("mean") => Ok(Detrend::Mean),
         Some("linear") => Ok(Detrend::Linear),
         Some(other) => Err(ApiError::invalid(
             "detrend",
