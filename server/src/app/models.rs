@@ -270,79 +270,84 @@ fn deltas(a: &[pb::Parameter], b: &[pb::Parameter]) -> Vec<pb::ParameterDelta> {
     out
 }
 
-/// An export format of `ExportModel`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum ExportFormat {
-    Json,
-    Matlab,
-    Python,
-    Csv,
-}
+/// Longest format or domain name echoed back in an error.
+const MAX_ECHO: usize = 40;
 
-impl ExportFormat {
-    fn parse(s: &str) -> ApiResult<ExportFormat> {
-        match s {
-            "" | "json" => Ok(ExportFormat::Json),
-            "matlab" => Ok(ExportFormat::Matlab),
-            "python" => Ok(ExportFormat::Python),
-            "csv" => Ok(ExportFormat::Csv),
-            other => Err(ApiError::invalid(
-                "format",
-                format!(
-                    "unknown export format `{}`; use json, matlab, python or csv",
-                    other.chars().take(40).collect::<String>()
-                ),
-            )),
-        }
+/// The export format of `ExportModel`: empty means `json`. Errors name `format`.
+fn export_format(s: &str) -> ApiResult<sysid_export::Format> {
+    if s.is_empty() {
+        return Ok(sysid_export::Format::Json);
     }
-
-    fn as_str(self) -> &'static str {
-        match self {
-            ExportFormat::Json => "json",
-            ExportFormat::Matlab => "matlab",
-            ExportFormat::Python => "python",
-            ExportFormat::Csv => "csv",
-        }
-    }
-}
-
-/// A rendered export.
-struct Exported {
-    content_type: &'static str,
-    extension: &'static str,
-    content: Vec<u8>,
-}
-
-/// Renders the stored report `report_json` in `format`, optionally converted `to` continuous or
-/// discrete time. The exchange formats come from `sysid-export`; until it lands only `json` (the
-/// stored report itself, without conversion) is available.
-fn render_export(
-    report_json: &str,
-    format: ExportFormat,
-    to: Option<&str>,
-    sample_time: Option<f64>,
-) -> ApiResult<Exported> {
-    let _ = sample_time;
-    match (format, to) {
-        (ExportFormat::Json, None) => Ok(Exported {
-            content_type: "application/json",
-            extension: "json",
-            content: report_json.as_bytes().to_vec(),
-        }),
-        (ExportFormat::Json, Some(to)) => Err(ApiError::invalid(
-            "to",
-            format!(
-                "conversion to {to} time is not yet available; omit `to` to export the model as \
-                 identified"
-            ),
-        )),
-        (other, _) => Err(ApiError::invalid(
+    sysid_export::Format::parse(s).map_err(|_| {
+        ApiError::invalid(
             "format",
             format!(
-                "export format `{}` is not yet available; use json",
-                other.as_str()
+                "unknown export format `{}`; use json, matlab, python or csv",
+                s.chars().take(MAX_ECHO).collect::<String>()
             ),
+        )
+    })
+}
+
+/// The conversion of `ExportModel`: `to` (empty for none) and the target `sample_time`, which
+/// only a conversion to discrete time takes. Errors name `to` or `sample_time`.
+fn export_conversion(
+    to: &str,
+    sample_time: Option<f64>,
+) -> ApiResult<Option<(sysid_export::Domain, Option<f64>)>> {
+    use sysid_export::Domain;
+    if let Some(ts) = sample_time
+        && !(ts.is_finite() && ts > 0.0)
+    {
+        return Err(ApiError::invalid(
+            "sample_time",
+            format!("sample time {ts} must be a positive number of seconds"),
+        ));
+    }
+    let domain = match to {
+        "" => None,
+        other => Some(Domain::parse(other).map_err(|_| {
+            ApiError::invalid(
+                "to",
+                format!(
+                    "unknown conversion `{}`; use continuous or discrete, or leave it empty",
+                    other.chars().take(MAX_ECHO).collect::<String>()
+                ),
+            )
+        })?),
+    };
+    match (domain, sample_time) {
+        (None, None) => Ok(None),
+        (Some(Domain::Discrete), ts) => Ok(Some((Domain::Discrete, ts))),
+        (Some(Domain::Continuous), None) => Ok(Some((Domain::Continuous, None))),
+        (_, Some(_)) => Err(ApiError::invalid(
+            "sample_time",
+            "a sample time applies only to a conversion to discrete time: set `to` to discrete \
+             or leave `sample_time` out",
         )),
+    }
+}
+
+/// An export failure of `sysid-export` on the error table. Its messages speak of the CLI's
+/// `--ts`; here that is `sample_time`.
+fn export_error(e: sysid_export::ExportError, converting: bool) -> ApiError {
+    use sysid_export::ExportError as E;
+    let message = e
+        .to_string()
+        .replace("--ts S", "`sample_time`")
+        .replace("--ts", "`sample_time`");
+    let field = if converting { "to" } else { "format" };
+    match e {
+        E::UnknownFormat(_) => ApiError::invalid("format", message),
+        E::UnknownDomain(_) => ApiError::invalid("to", message),
+        E::BadSampleTime(_) => ApiError::invalid("sample_time", message),
+        E::Unsupported(_) | E::NoContinuousEquivalent(_) | E::BadModel(_) | E::Numerical(_) => {
+            ApiError {
+                code: Code::FailedPrecondition,
+                message,
+                field: Some(field.into()),
+            }
+        }
     }
 }
 
@@ -358,6 +363,44 @@ fn file_stem(s: &str) -> String {
             }
         })
         .collect()
+}
+
+/// Renders a stored model for `ExportModel`. JSON without a conversion is the stored fit
+/// report itself (DESIGN.md's `--json` shape of a fit, the most complete record); every other
+/// case is `sysid-export`'s file (for JSON: the converted model, its parameters and the
+/// conversion notes). MATLAB and Python files are named `<vehicle>_<name>_v<version>` made a
+/// valid identifier, so the script runs by its name.
+fn render_export(
+    row: &ModelRow,
+    format: sysid_export::Format,
+    conversion: Option<(sysid_export::Domain, Option<f64>)>,
+) -> ApiResult<pb::ExportModelResponse> {
+    let stem = format!(
+        "{}_{}_v{}",
+        file_stem(&row.vehicle),
+        file_stem(&row.name),
+        row.version
+    );
+    if format == sysid_export::Format::Json && conversion.is_none() {
+        return Ok(pb::ExportModelResponse {
+            content_type: format.content_type().into(),
+            file_name: format!("{stem}.json"),
+            content: row.report_json.as_bytes().to_vec(),
+        });
+    }
+    let report: sysid_core::FitReport = serde_json::from_str(&row.report_json).map_err(|e| {
+        ApiError::internal(format!(
+            "the stored report of model `{}` cannot be read: {e}",
+            row.id
+        ))
+    })?;
+    let out = sysid_export::export_as(&report, format, conversion, &stem)
+        .map_err(|e| export_error(e, conversion.is_some()))?;
+    Ok(pb::ExportModelResponse {
+        content_type: out.content_type.into(),
+        file_name: out.file_name,
+        content: out.content,
+    })
 }
 
 impl App {
@@ -598,50 +641,27 @@ impl App {
         Ok(stream.boxed())
     }
 
-    /// A model in an exchange format: `json` (the fit report, DESIGN.md's `--json` shape;
-    /// also the default), `matlab`, `python` or `csv`; optionally converted `to` continuous
-    /// or discrete time at `sample_time`.
+    /// A model in an exchange format: `json` (the default), `matlab`, `python` or `csv`,
+    /// optionally converted `to` continuous or discrete time (at `sample_time` when given,
+    /// else the model's own). JSON without a conversion is the stored fit report; everything
+    /// else comes from `sysid-export`. Bad names are `InvalidArgument` naming `format`, `to`
+    /// or `sample_time`; a model that cannot be exported or converted as asked (a measured
+    /// frequency response has no coefficients) is `FailedPrecondition` naming `to` or
+    /// `format`.
     pub async fn export_model(
         &self,
         p: &Principal,
         req: pb::ExportModelRequest,
     ) -> ApiResult<pb::ExportModelResponse> {
         p.require(Role::Read)?;
-        let format = ExportFormat::parse(&req.format)?;
-        let to = match req.to.as_str() {
-            "" => None,
-            "continuous" | "discrete" => Some(req.to.as_str()),
-            other => {
-                return Err(ApiError::invalid(
-                    "to",
-                    format!(
-                        "unknown conversion `{}`; use continuous or discrete, or leave it empty",
-                        other.chars().take(40).collect::<String>()
-                    ),
-                ));
-            }
-        };
-        if let Some(ts) = req.sample_time
-            && !(ts.is_finite() && ts > 0.0)
-        {
-            return Err(ApiError::invalid(
-                "sample_time",
-                format!("sample time {ts} must be a positive number of seconds"),
-            ));
-        }
+        let format = export_format(&req.format)?;
+        let conversion = export_conversion(&req.to, req.sample_time)?;
         let row = model_row(&self.inner.db, p.fleet_id, "model_id", &req.model_id).await?;
-        let out = render_export(&row.report_json, format, to, req.sample_time)?;
-        Ok(pb::ExportModelResponse {
-            content_type: out.content_type.into(),
-            file_name: format!(
-                "{}_{}_v{}.{}",
-                file_stem(&row.vehicle),
-                file_stem(&row.name),
-                row.version,
-                out.extension
-            ),
-            content: out.content,
-        })
+        // Conversions (matrix logarithms, frequency grids) are short but CPU-bound: keep them
+        // off the async runtime's threads.
+        tokio::task::spawn_blocking(move || render_export(&row, format, conversion))
+            .await
+            .map_err(|e| ApiError::internal(format!("the export task failed: {e}")))?
     }
 
     /// The stored model `model_id` of fleet `fleet_id` as the API message (the jobs worker
@@ -1359,11 +1379,52 @@ pub(super) mod tests {
         }
     }
 
+    /// A real fit report: ARX(2, 2, 3) on the bundled dryer record (DaISy 96-006).
+    fn dryer_report() -> sysid_core::FitReport {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/fixtures/daisy/dryer.dat"
+        );
+        let opts = sysid_core::DecodeOptions {
+            columns: Some(vec!["u".into(), "y".into()]),
+            sample_time: Some(0.08),
+            ..Default::default()
+        };
+        let log = sysid_plugins::decode_file(std::path::Path::new(path), None, &opts).unwrap();
+        let req = sysid_plugins::FitRequest {
+            method: "arx".into(),
+            params: sysid_core::RawParams::new()
+                .with("na", "2")
+                .with("nb", "2")
+                .with("nk", "3"),
+            spec: sysid_core::DatasetSpec::new(vec!["u".into()], "y".into()),
+            validation: None,
+            mode: None,
+        };
+        sysid_plugins::fit(&log, &req, &sysid_core::FitContext::with_seed(0)).unwrap()
+    }
+
     #[tokio::test]
-    async fn export_gives_the_report_as_json_and_names_unavailable_formats() {
+    async fn export_gives_the_report_as_json_and_the_other_formats_from_sysid_export() {
         let (app, _dir) = app().await;
         let p = fleet(&app, "a", Role::Read).await;
-        let id = insert_model(&app, &p, "q1", "roll", 3, &[("a1", 1.0, Some(0.1))], &[]).await;
+        let id = insert_model(
+            &app,
+            &p,
+            "copter-7",
+            "roll",
+            3,
+            &[("a1", 1.0, Some(0.1))],
+            &[],
+        )
+        .await;
+        let report = serde_json::to_string(&dryer_report()).unwrap();
+        sqlx::query("UPDATE models SET report_json = ? WHERE id = ?")
+            .bind(&report)
+            .bind(&id)
+            .execute(app.db())
+            .await
+            .unwrap();
         let req = |format: &str| pb::ExportModelRequest {
             model_id: id.clone(),
             format: format.into(),
@@ -1371,37 +1432,109 @@ pub(super) mod tests {
         };
         let out = app.export_model(&p, req("json")).await.unwrap();
         assert_eq!(out.content_type, "application/json");
-        assert_eq!(out.file_name, "q1_roll_v3.json");
-        let report: serde_json::Value = serde_json::from_slice(&out.content).unwrap();
-        assert_eq!(report["parameters"][0]["name"], "a1");
-        for format in ["matlab", "python", "csv"] {
-            let e = app.export_model(&p, req(format)).await.unwrap_err();
-            assert_eq!((e.code, field(&e)), (Code::InvalidArgument, "format"));
-            assert!(e.message.contains("not yet available"), "{e}");
-        }
-        let e = app.export_model(&p, req("xml")).await.unwrap_err();
-        assert_eq!((e.code, field(&e)), (Code::InvalidArgument, "format"));
-        let e = app
+        assert_eq!(out.file_name, "copter-7_roll_v3.json");
+        assert_eq!(out.content, report.as_bytes());
+        assert_eq!(
+            app.export_model(&p, req("")).await.unwrap().content,
+            out.content
+        );
+
+        // Scripts are named so that they run by their name (a valid identifier).
+        let m = app.export_model(&p, req("matlab")).await.unwrap();
+        assert_eq!(m.file_name, "copter_7_roll_v3.m");
+        assert!(String::from_utf8(m.content).unwrap().contains("idpoly("));
+        let py = app.export_model(&p, req("python")).await.unwrap();
+        assert_eq!(py.file_name, "copter_7_roll_v3.py");
+        assert!(
+            String::from_utf8(py.content)
+                .unwrap()
+                .contains("control.tf(")
+        );
+        let csv = app.export_model(&p, req("csv")).await.unwrap();
+        assert!(
+            csv.content_type.starts_with("text/csv"),
+            "{}",
+            csv.content_type
+        );
+        assert!(!csv.content.is_empty());
+
+        let continuous = app
             .export_model(
                 &p,
+                pb::ExportModelRequest {
+                    to: "continuous".into(),
+                    ..req("json")
+                },
+            )
+            .await
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&continuous.content).unwrap();
+        assert_eq!(v["conversion"]["to"], "continuous", "{v}");
+
+        let bad = [
+            (pb::ExportModelRequest { ..req("xml") }, "format"),
+            (
                 pb::ExportModelRequest {
                     to: "sideways".into(),
                     ..req("json")
                 },
-            )
-            .await
-            .unwrap_err();
-        assert_eq!((e.code, field(&e)), (Code::InvalidArgument, "to"));
-        let e = app
-            .export_model(
-                &p,
+                "to",
+            ),
+            (
                 pb::ExportModelRequest {
                     sample_time: Some(-1.0),
+                    to: "discrete".into(),
                     ..req("json")
                 },
-            )
-            .await
-            .unwrap_err();
-        assert_eq!((e.code, field(&e)), (Code::InvalidArgument, "sample_time"));
+                "sample_time",
+            ),
+            (
+                pb::ExportModelRequest {
+                    sample_time: Some(0.1),
+                    ..req("matlab")
+                },
+                "sample_time",
+            ),
+            (
+                pb::ExportModelRequest {
+                    sample_time: Some(0.1),
+                    to: "continuous".into(),
+                    ..req("json")
+                },
+                "sample_time",
+            ),
+            (
+                pb::ExportModelRequest {
+                    model_id: String::new(),
+                    ..req("json")
+                },
+                "model_id",
+            ),
+        ];
+        for (r, want) in bad {
+            let e = app.export_model(&p, r).await.unwrap_err();
+            assert_eq!((e.code, field(&e)), (Code::InvalidArgument, want), "{e}");
+        }
+    }
+
+    #[test]
+    fn export_failures_map_onto_the_error_table_in_the_apis_words() {
+        use sysid_export::ExportError as E;
+        let e = export_error(
+            E::Unsupported("--ts applies to discrete only; drop --ts".into()),
+            true,
+        );
+        assert_eq!((e.code, field(&e)), (Code::FailedPrecondition, "to"));
+        assert_eq!(
+            e.message,
+            "`sample_time` applies to discrete only; drop `sample_time`"
+        );
+        let e = export_error(E::BadModel("not finite".into()), false);
+        assert_eq!((e.code, field(&e)), (Code::FailedPrecondition, "format"));
+        let e = export_error(E::BadSampleTime("give --ts S".into()), true);
+        assert_eq!(
+            (e.code, field(&e), e.message.as_str()),
+            (Code::InvalidArgument, "sample_time", "give `sample_time`")
+        );
     }
 }
