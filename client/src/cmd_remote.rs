@@ -159,7 +159,7 @@ pub struct IdentifyArgs {
     plot: PlotArgs,
 }
 
-/// `--plot FILE.svg [--plot-kind KIND]` of `identify --wait` and `models show`.
+/// `--plot FILE.svg [--plot-kind KIND]` of `fit`, `identify --wait` and `models show`.
 #[derive(Args, Debug, Clone)]
 pub struct PlotArgs {
     /// Also write an SVG plot of the model to this file.
@@ -535,8 +535,9 @@ where
     Ok(items)
 }
 
-/// Writes the `kind` plot of `report` to `path`.
-fn write_plot(report: &sysid_core::FitReport, args: &PlotArgs) -> Result<()> {
+/// Writes the `--plot-kind` plot of `report` to the `--plot` file, if one was asked for. A
+/// report without the series the kind needs is an error naming what is missing.
+pub fn write_plot(report: &sysid_core::FitReport, args: &PlotArgs) -> Result<()> {
     let Some(path) = &args.plot else {
         return Ok(());
     };

@@ -172,6 +172,8 @@ struct FitArgs {
     /// Seed for estimators with random starts.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    #[command(flatten)]
+    plot: sysid_client::cmd_remote::PlotArgs,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -245,6 +247,8 @@ fn fit(args: &FitArgs) -> Result<()> {
     };
     let ctx = FitContext::with_seed(args.seed);
     let report = sysid_plugins::fit(&log, &req, &ctx)?;
+    // The plot first: a report without the series asked for fails before anything is printed.
+    sysid_client::cmd_remote::write_plot(&report, &args.plot)?;
     if args.json {
         print_json(&report)
     } else {

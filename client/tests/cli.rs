@@ -579,3 +579,60 @@ fn a_gap_between_two_runs_is_refused_unless_split_gaps_fits_them_as_segments() {
     assert!(r["data"].get("segments").is_none(), "{}", r["data"]);
     assert!(r["metrics"]["estimation"].get("segments").is_none());
 }
+
+#[test]
+fn fit_writes_the_asked_plot_and_refuses_a_plot_the_model_has_no_series_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("dryer-bode.svg");
+    let svg_arg = svg.to_string_lossy().into_owned();
+    let d = dryer();
+    let out = sysid(&[
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--plot",
+        &svg_arg,
+        "--plot-kind",
+        "bode",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg"), "{}", &text[..text.len().min(80)]);
+    assert!(
+        text.contains("frequency (rad/s)"),
+        "the Bode plot labels its axis"
+    );
+
+    let e = err_line(&[
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--plot",
+        &svg_arg,
+        "--plot-kind",
+        "trajectories",
+    ]);
+    assert!(e.contains("trajectories") && e.contains("cia"), "{e}");
+}
