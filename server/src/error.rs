@@ -211,7 +211,7 @@ impl From<sqlx::Error> for ApiError {
 /// Translates a CLI flag named by a plugin error into the API's request field.
 pub fn request_field(flag: &str) -> String {
     match flag {
-        "--start" | "--end" => "window".into(),
+        "--start" | "--end" | "--start/--end" => "window".into(),
         "--validate-start" | "--validate-end" | "--validate-start/--validate-end" => {
             "validation".into()
         }
@@ -262,6 +262,7 @@ mod tests {
         assert_eq!(e.code, Code::InvalidArgument);
         assert_eq!(e.to_status().code(), tonic::Code::InvalidArgument);
         assert_eq!(e.field.as_deref(), Some("params.na"));
+        assert_eq!(request_field("--start/--end"), "window");
         assert!(e.to_string().contains("na"), "{e}");
     }
 }

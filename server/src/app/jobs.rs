@@ -133,16 +133,9 @@ fn plugin_error(e: sysid_core::Error) -> ApiError {
         sysid_core::Error::InvalidArgument { reason, .. } => Some(reason.clone()),
         _ => None,
     };
-    let core_field = e.field().map(str::to_string);
     let mut api = ApiError::from(e);
     if let Some(reason) = reason {
         api.message = reason;
-    }
-    // Core names the estimation window `--start/--end` (or one end).
-    if let Some(f) = core_field
-        && (f.starts_with("--start") || f.starts_with("--end"))
-    {
-        api.field = Some("window".into());
     }
     api
 }
