@@ -1055,6 +1055,7 @@ async fn models(a: ModelsArgs) -> Result<()> {
                     vehicle: vehicle.clone(),
                     name: name.clone(),
                     page: page(&cursor),
+                    include_series: false,
                 };
                 let client = s.client.clone();
                 async move {

@@ -588,6 +588,8 @@ struct ListModelsQuery {
     limit: Option<u32>,
     /// `next_cursor` of the previous page.
     cursor: Option<String>,
+    /// Keep each report's plot-ready `series` (left out by default).
+    include_series: Option<bool>,
 }
 
 /// Models of the caller's fleet, filtered, paged.
@@ -603,6 +605,7 @@ async fn list_models(
         vehicle: q.vehicle.unwrap_or_default(),
         name: q.name.unwrap_or_default(),
         page: page(q.limit, q.cursor),
+        include_series: q.include_series.unwrap_or(false),
     };
     Ok(Json(ctx.app.list_models(&p, req).await?))
 }
@@ -616,18 +619,30 @@ struct VehicleNameQuery {
     name: Option<String>,
 }
 
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+struct LatestQuery {
+    /// Vehicle name.
+    vehicle: Option<String>,
+    /// Model name (e.g. `roll`).
+    name: Option<String>,
+    /// Keep the report's plot-ready `series` (left out by default).
+    include_series: Option<bool>,
+}
+
 /// The highest version of (vehicle, name).
-#[utoipa::path(get, path = "/api/v1/models/latest", tag = "models", params(VehicleNameQuery),
+#[utoipa::path(get, path = "/api/v1/models/latest", tag = "models", params(LatestQuery),
     responses((status = 200, body = pb::Model),
               (status = "default", description = "error", body = ErrorBody)))]
 async fn get_latest_model(
     State(ctx): State<Ctx>,
     Auth(p): Auth,
-    ApiQuery(q): ApiQuery<VehicleNameQuery>,
+    ApiQuery(q): ApiQuery<LatestQuery>,
 ) -> HttpResult<Json<pb::Model>> {
     let req = pb::GetLatestModelRequest {
         vehicle: q.vehicle.unwrap_or_default(),
         name: q.name.unwrap_or_default(),
+        include_series: q.include_series.unwrap_or(false),
     };
     Ok(Json(ctx.app.get_latest_model(&p, req).await?))
 }

@@ -503,6 +503,21 @@ async fn commit_report(
     req: &jobrow::StoredRequest,
     report: &FitReport,
 ) -> ApiResult<Committed> {
+    // Bracketed so that GetLatestModel never answers from memory across this commit (see
+    // `app::memo`).
+    app.inner.memo.commit_started();
+    let result = commit_in_transaction(app, job, lease, req, report).await;
+    app.inner.memo.commit_finished();
+    result
+}
+
+async fn commit_in_transaction(
+    app: &App,
+    job: &JobRow,
+    lease: &str,
+    req: &jobrow::StoredRequest,
+    report: &FitReport,
+) -> ApiResult<Committed> {
     let mut tx = app.inner.db.begin_with("BEGIN IMMEDIATE").await?;
     let committed = commit::commit_success(&mut tx, job, lease, req, report).await?;
     match committed {

@@ -202,6 +202,7 @@ fn main() {
                         .get_latest_model(pb::GetLatestModelRequest {
                             vehicle: "load-1".into(),
                             name: "roll".into(),
+                            include_series: false,
                         })
                         .await;
                     lat.push(t.elapsed());

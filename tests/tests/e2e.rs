@@ -81,10 +81,32 @@ async fn a_real_flight_goes_from_upload_to_versioned_models_over_grpc() {
         .get_latest_model(pb::GetLatestModelRequest {
             vehicle: "copter-1".into(),
             name: "roll".into(),
+            include_series: false,
         })
         .await
         .unwrap();
     assert_eq!(latest.version, 2);
+    // By default the latest model's report leaves out the plot series, nothing else.
+    let summary: serde_json::Value = serde_json::from_str(&latest.report_json).unwrap();
+    assert!(summary.get("series").is_none());
+    assert!(summary["metrics"]["estimation"]["fit_percent"].is_number());
+    assert!(summary["model"].is_object());
+    let whole = client
+        .get_latest_model(pb::GetLatestModelRequest {
+            vehicle: "copter-1".into(),
+            name: "roll".into(),
+            include_series: true,
+        })
+        .await
+        .unwrap();
+    let whole: serde_json::Value = serde_json::from_str(&whole.report_json).unwrap();
+    assert!(
+        whole["series"].is_object(),
+        "include_series keeps the series"
+    );
+    let mut stripped = whole.clone();
+    stripped.as_object_mut().unwrap().remove("series");
+    assert_eq!(stripped, summary);
     let history = client
         .model_history(pb::ModelHistoryRequest {
             vehicle: "copter-1".into(),

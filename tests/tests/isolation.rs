@@ -81,6 +81,7 @@ fn calls() -> Vec<(&'static str, Kind, Call)> {
                 c.get_latest_model(pb::GetLatestModelRequest {
                     vehicle: "copter-1".into(),
                     name: "roll".into(),
+                    include_series: false,
                 })
                 .await
                 .map(drop)

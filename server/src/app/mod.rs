@@ -10,6 +10,7 @@ mod estimators;
 mod fleet;
 mod jobs;
 mod logs;
+pub(crate) mod memo;
 mod models;
 mod tokens;
 
@@ -69,6 +70,8 @@ pub(crate) struct Inner {
     pub(crate) running: Mutex<HashMap<String, Arc<AtomicBool>>>,
     /// This process's lease-owner id.
     pub(crate) worker_id: String,
+    /// Remembered tokens and latest model ids for the read hot path.
+    pub(crate) memo: memo::Memo,
 }
 
 impl App {
@@ -114,6 +117,7 @@ impl App {
                 cpu,
                 running: Mutex::new(HashMap::new()),
                 worker_id: new_id(),
+                memo: memo::Memo::default(),
             }),
         })
     }

@@ -48,15 +48,24 @@ struct ParamRow {
     std: Option<f64>,
 }
 
-/// The columns of [`ModelRow`], for queries on `models m JOIN vehicles v`.
+/// The columns of [`ModelRow`], for queries on `models m JOIN vehicles v`. The `summary` form
+/// leaves the report's plot-ready `series` out in SQLite itself (`json_remove` keeps the
+/// order and the text of everything else), so those bytes are never read into the process.
 macro_rules! select_models {
-    ($($tail:literal),*) => {
+    (summary, $($tail:literal),*) => {
+        select_models!(@ "json_remove(m.report_json, '$.series')", $($tail),*)
+    };
+    (@ $report:literal, $($tail:literal),*) => {
         concat!(
             "SELECT m.id, v.name AS vehicle, m.name, m.version, m.estimator, \
-             m.estimator_version, m.job_id, m.log_id, m.created_at, m.report_json \
-             FROM models m JOIN vehicles v ON v.id = m.vehicle_id ",
+             m.estimator_version, m.job_id, m.log_id, m.created_at, ",
+            $report,
+            " AS report_json FROM models m JOIN vehicles v ON v.id = m.vehicle_id ",
             $($tail),*
         )
+    };
+    ($($tail:literal),*) => {
+        select_models!(@ "m.report_json", $($tail),*)
     };
 }
 
@@ -161,8 +170,24 @@ async fn to_model(db: &SqlitePool, row: ModelRow) -> ApiResult<pb::Model> {
 
 /// Model `id` of the fleet, or `NotFound` naming `field`.
 async fn model_row(db: &SqlitePool, fleet_id: i64, field: &str, id: &str) -> ApiResult<ModelRow> {
+    model_row_as(db, fleet_id, field, id, true).await
+}
+
+/// [`model_row`], with the report's `series` only when `series` is true.
+async fn model_row_as(
+    db: &SqlitePool,
+    fleet_id: i64,
+    field: &str,
+    id: &str,
+    series: bool,
+) -> ApiResult<ModelRow> {
     check_key(field, "model id (see ListModels)", id)?;
-    sqlx::query_as::<_, ModelRow>(select_models!("WHERE m.fleet_id = ? AND m.id = ?"))
+    let sql = if series {
+        select_models!("WHERE m.fleet_id = ? AND m.id = ?")
+    } else {
+        select_models!(summary, "WHERE m.fleet_id = ? AND m.id = ?")
+    };
+    sqlx::query_as::<_, ModelRow>(sql)
         .bind(fleet_id)
         .bind(id)
         .fetch_optional(db)
@@ -412,8 +437,9 @@ impl App {
         to_model(db, row).await
     }
 
-    /// The highest version of (vehicle, name). `NotFound` names `vehicle` when the fleet has
-    /// no such vehicle and `name` when the vehicle has no model of that name.
+    /// The highest version of (vehicle, name), its report without the plot-ready `series`
+    /// unless `include_series`. `NotFound` names `vehicle` when the fleet has no such vehicle
+    /// and `name` when the vehicle has no model of that name.
     pub async fn get_latest_model(
         &self,
         p: &Principal,
@@ -423,9 +449,16 @@ impl App {
         check_vehicle_name(&req.vehicle)?;
         check_key("name", "model name (such as `roll`)", &req.name)?;
         let db = &self.inner.db;
-        // The hot path: one indexed lookup of the latest id (vehicles by (fleet, name), models
-        // by (vehicle, name, version)), then the immutable message from the cache. The error
-        // path finds out which part is missing.
+        // The hot path: the latest id from memory (see `memo`) or one indexed lookup (vehicles
+        // by (fleet, name), models by (vehicle, name, version)), then the immutable message
+        // from the cache. The error path finds out which part is missing.
+        let memo = &self.inner.memo;
+        if let Some(id) = memo.latest(p.fleet_id, &req.vehicle, &req.name)
+            && let Some(m) = cache::get(&id, req.include_series)
+        {
+            return Ok(pb::Model::clone(&m));
+        }
+        let generation = memo.read_generation();
         let id: Option<String> = sqlx::query_scalar(
             "SELECT m.id FROM models m JOIN vehicles v ON v.id = m.vehicle_id \
              WHERE v.fleet_id = ? AND v.name = ? AND m.name = ? \
@@ -443,17 +476,22 @@ impl App {
                 "the latest model vanished while it was read",
             ));
         };
-        if let Some(m) = cache::get(&id) {
+        if let Some(g) = generation {
+            memo.put_latest(g, p.fleet_id, &req.vehicle, &req.name, &id);
+        }
+        if let Some(m) = cache::get(&id, req.include_series) {
             return Ok(pb::Model::clone(&m));
         }
-        let m = to_model(db, model_row(db, p.fleet_id, "name", &id).await?).await?;
-        cache::put(std::sync::Arc::new(m.clone()));
+        let row = model_row_as(db, p.fleet_id, "name", &id, req.include_series).await?;
+        let m = to_model(db, row).await?;
+        cache::put(std::sync::Arc::new(m.clone()), req.include_series);
         Ok(m)
     }
 
     /// Models of the caller's fleet, newest first, optionally only one vehicle's and/or one
     /// name's. Pages of `page.limit` (default 50, at most 1000) models; pass `next_cursor` as
-    /// `page.cursor` for the next page (empty on the last page).
+    /// `page.cursor` for the next page (empty on the last page). Reports leave out their
+    /// plot-ready `series` unless `include_series`.
     pub async fn list_models(
         &self,
         p: &Principal,
@@ -474,7 +512,11 @@ impl App {
             check_key("name", "model name (such as `roll`)", &req.name)?;
             Some(req.name.as_str())
         };
-        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(select_models!("WHERE m.fleet_id = "));
+        let mut q: QueryBuilder<Sqlite> = QueryBuilder::new(if req.include_series {
+            select_models!("WHERE m.fleet_id = ")
+        } else {
+            select_models!(summary, "WHERE m.fleet_id = ")
+        });
         q.push_bind(p.fleet_id);
         if let Some(vid) = vid {
             q.push(" AND m.vehicle_id = ").push_bind(vid);
@@ -875,6 +917,7 @@ pub(super) mod tests {
                 pb::GetLatestModelRequest {
                     vehicle: "q1".into(),
                     name: "roll".into(),
+                    include_series: false,
                 },
             )
             .await
@@ -888,6 +931,7 @@ pub(super) mod tests {
                 pb::GetLatestModelRequest {
                     vehicle: "q9".into(),
                     name: "roll".into(),
+                    include_series: false,
                 },
             )
             .await
@@ -899,6 +943,7 @@ pub(super) mod tests {
                 pb::GetLatestModelRequest {
                     vehicle: "q1".into(),
                     name: "yaw".into(),
+                    include_series: false,
                 },
             )
             .await
@@ -910,6 +955,7 @@ pub(super) mod tests {
                 pb::GetLatestModelRequest {
                     vehicle: "q 1".into(),
                     name: "roll".into(),
+                    include_series: false,
                 },
             )
             .await
@@ -921,6 +967,7 @@ pub(super) mod tests {
                 pb::GetLatestModelRequest {
                     vehicle: "q1".into(),
                     name: String::new(),
+                    include_series: false,
                 },
             )
             .await
@@ -975,6 +1022,7 @@ pub(super) mod tests {
                             limit: 2,
                             cursor: cursor.clone(),
                         }),
+                        include_series: false,
                     },
                 )
                 .await
@@ -1224,6 +1272,7 @@ pub(super) mod tests {
                 pb::GetLatestModelRequest {
                     vehicle: "q1".into(),
                     name: "roll".into(),
+                    include_series: false,
                 },
             )
             .await

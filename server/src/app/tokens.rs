@@ -1,8 +1,10 @@
 //! Authentication and token calls.
 //!
 //! A bearer token is looked up by the SHA-256 of its secret (see [`crate::auth`]); the row
-//! names the fleet and role. Nothing is cached: a revoked token fails the very next call, in
-//! this process and in any other process sharing the database.
+//! names the fleet and role. The principal is remembered for a second
+//! ([`super::memo`]); revoking forgets every remembered token, so a revoked token fails the
+//! very next call in this process, and within a second in another process sharing the
+//! database.
 
 use super::{App, new_id, now_rfc3339, pb};
 use crate::auth::{Principal, Role, hash_token, new_secret};
@@ -59,8 +61,12 @@ impl App {
                  from `sysid-server token create --fleet NAME --role admin`",
             ));
         }
+        let hash = hash_token(secret);
+        if let Some(p) = self.inner.memo.token(&hash) {
+            return Ok(p);
+        }
         let row = sqlx::query_as::<_, TokenRow>(concat!(select_tokens!(), " WHERE t.hash = ?"))
-            .bind(hash_token(secret))
+            .bind(&hash)
             .fetch_optional(&self.inner.db)
             .await?;
         let Some(row) = row else {
@@ -84,12 +90,14 @@ impl App {
         let role = Role::parse(&row.role).map_err(|_| {
             ApiError::internal(format!("token `{}` has role `{}`", row.id, row.role))
         })?;
-        Ok(Principal {
+        let p = Principal {
             fleet_id: row.fleet_id,
             fleet: row.fleet,
             role,
             token_id: row.id,
-        })
+        };
+        self.inner.memo.put_token(hash, p.clone());
+        Ok(p)
     }
 
     /// Creates the fleet `fleet` if needed and a token of `role` for it (the `token create`
@@ -164,14 +172,17 @@ impl App {
                 "give the id of the token to revoke (ListTokens shows them)",
             ));
         }
-        sqlx::query(
+        let revoked = sqlx::query(
             "UPDATE tokens SET revoked_at = ? WHERE id = ? AND fleet_id = ? AND revoked_at IS NULL",
         )
         .bind(now_rfc3339())
         .bind(id)
         .bind(p.fleet_id)
         .execute(&self.inner.db)
-        .await?;
+        .await;
+        // Forget even when the write failed: it may have committed before the error.
+        self.inner.memo.forget_tokens();
+        revoked?;
         let row = sqlx::query_as::<_, TokenRow>(concat!(
             select_tokens!(),
             " WHERE t.id = ? AND t.fleet_id = ?"

@@ -313,6 +313,7 @@ async fn vehicle_body(s: &Session, app: &App, name: String) -> ApiResult<(String
                 vehicle: name.clone(),
                 name: String::new(),
                 page: page(MAX_ROWS),
+                include_series: false,
             },
         )
         .await?;

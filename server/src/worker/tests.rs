@@ -549,6 +549,52 @@ async fn a_job_succeeds_with_its_model_parameters_and_metrics_and_the_next_gives
 }
 
 #[tokio::test]
+async fn the_latest_model_is_the_new_version_as_soon_as_its_job_shows_succeeded() {
+    let env = Env::new(|_| {}).await;
+    let (tx, handle) = start(&env.app, env.options());
+    let latest = |include_series| pb::GetLatestModelRequest {
+        vehicle: "drone-1".into(),
+        name: "dryer".into(),
+        include_series,
+    };
+    for version in 1..=3u32 {
+        let job = env.submit(env.arx()).await.unwrap();
+        let job = env.wait_for(&job.job_id, pb::JobState::Succeeded).await;
+        // Asked twice, so the second answer comes from memory when the first was remembered.
+        for _ in 0..2 {
+            let m = env
+                .app
+                .get_latest_model(&env.p, latest(false))
+                .await
+                .unwrap();
+            assert_eq!(
+                (m.version, m.model_id.as_str()),
+                (version, job.model_id.as_str())
+            );
+            let report: serde_json::Value = serde_json::from_str(&m.report_json).unwrap();
+            assert!(report.get("series").is_none());
+            assert_eq!(report["estimator"], "arx");
+        }
+        let whole = env
+            .app
+            .get_latest_model(&env.p, latest(true))
+            .await
+            .unwrap();
+        assert_eq!(whole.model_id, job.model_id);
+        let report: serde_json::Value = serde_json::from_str(&whole.report_json).unwrap();
+        assert!(report["series"].is_object(), "{}", whole.report_json);
+    }
+    // Another fleet's token never sees it, remembered or not.
+    let e = env
+        .app
+        .get_latest_model(&env.other, latest(false))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code, crate::error::Code::NotFound);
+    stop(tx, handle).await;
+}
+
+#[tokio::test]
 async fn a_new_model_is_broadcast_after_its_commit() {
     let env = Env::new(|_| {}).await;
     let mut models = env.app.inner.model_events.subscribe();

@@ -4,7 +4,8 @@
 //! never be stale: the caller always asks the database which id is the latest first (which
 //! also applies the fleet filter) and only the message for that id comes from here. What the
 //! cache saves is reading the report JSON (up to a few hundred kB with its plot series) and
-//! the parameters on every call. Entries are evicted oldest first once their size passes
+//! the parameters on every call. A model is kept in two forms, keyed apart: whole, and with
+//! its report's `series` left out (what GetLatestModel answers by default). Entries are evicted oldest first once their size passes
 //! [`BUDGET_BYTES`]. The cache is process-wide because model ids (UUID v7) are unique across
 //! every database this process opens.
 
@@ -18,8 +19,8 @@ const BUDGET_BYTES: usize = 64 << 20;
 
 struct Cache {
     budget: usize,
-    by_id: HashMap<String, Arc<pb::Model>>,
-    order: VecDeque<String>,
+    by_id: HashMap<(String, bool), Arc<pb::Model>>,
+    order: VecDeque<(String, bool)>,
     bytes: usize,
 }
 
@@ -37,13 +38,14 @@ impl Cache {
         }
     }
 
-    fn get(&self, id: &str) -> Option<Arc<pb::Model>> {
-        self.by_id.get(id).cloned()
+    fn get(&self, id: &str, series: bool) -> Option<Arc<pb::Model>> {
+        self.by_id.get(&(id.to_string(), series)).cloned()
     }
 
-    fn put(&mut self, model: Arc<pb::Model>) {
+    fn put(&mut self, model: Arc<pb::Model>, series: bool) {
         let n = size(&model);
-        if n > self.budget || self.by_id.contains_key(&model.model_id) {
+        let key = (model.model_id.clone(), series);
+        if n > self.budget || self.by_id.contains_key(&key) {
             return;
         }
         while self.bytes + n > self.budget {
@@ -55,8 +57,8 @@ impl Cache {
             }
         }
         self.bytes += n;
-        self.order.push_back(model.model_id.clone());
-        self.by_id.insert(model.model_id.clone(), model);
+        self.order.push_back(key.clone());
+        self.by_id.insert(key, model);
     }
 }
 
@@ -65,15 +67,15 @@ fn global() -> &'static Mutex<Cache> {
     CACHE.get_or_init(|| Mutex::new(Cache::new(BUDGET_BYTES)))
 }
 
-/// The cached message of model `id`, if any.
-pub(super) fn get(id: &str) -> Option<Arc<pb::Model>> {
-    global().lock().ok()?.get(id)
+/// The cached message of model `id`, whole when `series`, else without the report's series.
+pub(super) fn get(id: &str, series: bool) -> Option<Arc<pb::Model>> {
+    global().lock().ok()?.get(id, series)
 }
 
-/// Remembers `model` (one larger than the whole budget is not kept).
-pub(super) fn put(model: Arc<pb::Model>) {
+/// Remembers `model`, whole when `series` (one larger than the whole budget is not kept).
+pub(super) fn put(model: Arc<pb::Model>, series: bool) {
     if let Ok(mut c) = global().lock() {
-        c.put(model);
+        c.put(model, series);
     }
 }
 
@@ -94,22 +96,24 @@ mod tests {
     fn a_cached_model_comes_back_by_its_id_and_the_budget_evicts_the_oldest() {
         // Each entry is its report plus 256 bytes: three of 2256 exceed a 5000-byte budget.
         let mut c = Cache::new(5000);
-        c.put(model("a", 2000));
-        c.put(model("b", 2000));
-        assert!(c.get("a").is_some() && c.get("b").is_some());
-        c.put(model("c", 2000));
-        assert!(c.get("a").is_none());
-        assert!(c.get("b").is_some() && c.get("c").is_some());
+        c.put(model("a", 2000), true);
+        c.put(model("b", 2000), true);
+        assert!(c.get("a", true).is_some() && c.get("b", true).is_some());
+        assert!(c.get("a", false).is_none(), "the forms are kept apart");
+        c.put(model("c", 2000), true);
+        assert!(c.get("a", true).is_none());
+        assert!(c.get("b", true).is_some() && c.get("c", true).is_some());
         assert_eq!(c.bytes, 2 * 2256);
-        c.put(model("too-big", 5000));
-        assert!(c.get("too-big").is_none());
-        assert!(c.get("never-stored").is_none());
+        c.put(model("too-big", 5000), true);
+        assert!(c.get("too-big", true).is_none());
+        assert!(c.get("never-stored", true).is_none());
     }
 
     #[test]
     fn the_process_wide_cache_returns_what_was_put() {
         let id = crate::app::new_id();
-        put(model(&id, 10));
-        assert_eq!(get(&id).unwrap().report_json.len(), 10);
+        put(model(&id, 10), false);
+        assert_eq!(get(&id, false).unwrap().report_json.len(), 10);
+        assert!(get(&id, true).is_none());
     }
 }
