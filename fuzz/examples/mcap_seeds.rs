@@ -12,7 +12,7 @@ fn channel(name: &str, unit: Option<&str>, time: &[f64], f: impl Fn(f64) -> f64)
     Channel {
         name: name.to_string(),
         unit: unit.map(String::from),
-        time: time.to_vec(),
+        time: time.into(),
         values: time.iter().map(|&t| f(t)).collect(),
     }
 }

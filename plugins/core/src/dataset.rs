@@ -823,7 +823,7 @@ mod tests {
         Channel {
             name: name.into(),
             unit: None,
-            time: t,
+            time: t.into(),
             values: v,
         }
     }
@@ -973,15 +973,19 @@ mod tests {
         let mut l = two_runs();
         // A third run of 5 samples at 40.0..40.4 s (output and input).
         let y = &mut l.channels[0];
+        let mut t = y.time.to_vec();
         for k in 0..5 {
-            y.time.push(40.0 + k as f64 * 0.1);
+            t.push(40.0 + k as f64 * 0.1);
             y.values.push(1.0);
         }
+        y.time = t.into();
         let u = &mut l.channels[1];
+        let mut t = u.time.to_vec();
         for k in 0..3 {
-            u.time.push(40.0 + k as f64 * 0.2);
+            t.push(40.0 + k as f64 * 0.2);
             u.values.push(0.0);
         }
+        u.time = t.into();
         let mut spec = DatasetSpec::new(vec!["u".into()], "y".into());
         spec.split_gaps = true;
         let ds = Dataset::from_log(&l, &spec).unwrap();

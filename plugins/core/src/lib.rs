@@ -29,7 +29,7 @@ pub use dataset::{Dataset, DatasetSpec, Detrend, Interp, Segment, Window};
 pub use error::{Error, ErrorKind, Result};
 pub use estimator::{Estimator, EstimatorInfo, FitContext};
 pub use expr::ChannelExpr;
-pub use log::{Channel, DecodeOptions, Decoder, FlightLog, Metadata, ModeSegment};
+pub use log::{Channel, DecodeOptions, Decoder, FlightLog, Metadata, ModeSegment, Times};
 pub use metrics::{Metrics, ResidualTests};
 pub use model::{
     Diagnostics, FittedModel, FrequencyResponse, Model, Parameter, Physical, Pole, Polynomial,

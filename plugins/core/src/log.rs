@@ -1,12 +1,122 @@
 //! Flight logs as decoders deliver them: metadata plus named channels, each a time vector in
 //! seconds and a value vector with a unit.
+//!
+//! The channels of one message stream (a ULog topic instance, a DataFlash message type and
+//! instance, an MCAP channel, a tlog message) are sampled at the same instants, so their time
+//! vector is shared: [`Times`] is a reference-counted slice, cloned in O(1). Without sharing a
+//! decoder writes one f64 of time per f64 of value, doubling its output and, for logs of
+//! hundreds of MB, spending as long in page faults as in decoding. Channels that happen to
+//! share a [`Times`] can be recognised with [`Times::ptr_eq`] (one topic per group on export).
 
 use std::collections::BTreeMap;
 use std::io::Read;
+use std::ops::Deref;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+
+/// Sample times in seconds, immutable and shared by every channel of one message stream.
+///
+/// Derefs to `[f64]`; build it from a `Vec<f64>` (`.into()`, one copy) or an iterator
+/// (`collect()`), clone it to give another channel the same instants without copying them.
+/// Equality compares the values, serde reads and writes a plain sequence of numbers.
+#[derive(Clone, Default, PartialEq)]
+pub struct Times(Arc<[f64]>);
+
+impl Times {
+    /// True when `a` and `b` are the same shared vector (not merely equal values).
+    pub fn ptr_eq(a: &Times, b: &Times) -> bool {
+        Arc::ptr_eq(&a.0, &b.0)
+    }
+
+    /// The times as a slice.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.0
+    }
+}
+
+impl Deref for Times {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.0
+    }
+}
+
+impl AsRef<[f64]> for Times {
+    fn as_ref(&self) -> &[f64] {
+        &self.0
+    }
+}
+
+impl From<Vec<f64>> for Times {
+    fn from(v: Vec<f64>) -> Self {
+        Times(v.into())
+    }
+}
+
+impl From<&[f64]> for Times {
+    fn from(v: &[f64]) -> Self {
+        Times(v.into())
+    }
+}
+
+impl<const N: usize> From<[f64; N]> for Times {
+    fn from(v: [f64; N]) -> Self {
+        Times(Arc::from(v.as_slice()))
+    }
+}
+
+impl FromIterator<f64> for Times {
+    fn from_iter<I: IntoIterator<Item = f64>>(iter: I) -> Self {
+        Times(iter.into_iter().collect())
+    }
+}
+
+impl<'a> IntoIterator for &'a Times {
+    type Item = &'a f64;
+    type IntoIter = std::slice::Iter<'a, f64>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter()
+    }
+}
+
+impl PartialEq<[f64]> for Times {
+    fn eq(&self, other: &[f64]) -> bool {
+        *self.0 == *other
+    }
+}
+
+impl PartialEq<Vec<f64>> for Times {
+    fn eq(&self, other: &Vec<f64>) -> bool {
+        *self.0 == **other
+    }
+}
+
+impl<const N: usize> PartialEq<[f64; N]> for Times {
+    fn eq(&self, other: &[f64; N]) -> bool {
+        *self.0 == *other
+    }
+}
+
+impl std::fmt::Debug for Times {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.0.iter()).finish()
+    }
+}
+
+impl Serialize for Times {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        self.0.as_ref().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Times {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        Vec::<f64>::deserialize(d).map(Times::from)
+    }
+}
 
 /// One named signal: strictly increasing times (s) and values of the same length.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -15,8 +125,9 @@ pub struct Channel {
     pub name: String,
     /// Unit where the log says, e.g. `rad/s`.
     pub unit: Option<String>,
-    /// Sample times in seconds from the log's origin.
-    pub time: Vec<f64>,
+    /// Sample times in seconds from the log's origin, shared with the other channels of the
+    /// same message stream (see [`Times`]).
+    pub time: Times,
     /// Sample values.
     pub values: Vec<f64>,
 }
@@ -234,7 +345,7 @@ mod tests {
             channels: vec![Channel {
                 name: "IMU[0]/GyrX".into(),
                 unit: None,
-                time: vec![0.0, 1.0],
+                time: vec![0.0, 1.0].into(),
                 values: vec![0.0, 1.0],
             }],
             ..FlightLog::default()
@@ -245,6 +356,20 @@ mod tests {
     fn topic_without_instance_finds_instance_zero() {
         assert!(log().channel("IMU/GyrX").is_some());
         assert!(log().channel("IMU[1]/GyrX").is_none());
+    }
+
+    #[test]
+    fn cloned_times_share_one_vector_and_serialize_as_plain_numbers() {
+        let t = Times::from(vec![0.0, 0.5, 1.0]);
+        let shared = t.clone();
+        assert!(Times::ptr_eq(&t, &shared));
+        assert!(!Times::ptr_eq(&t, &Times::from(vec![0.0, 0.5, 1.0])));
+        assert_eq!(t, Times::from(vec![0.0, 0.5, 1.0]));
+        let json = serde_json::to_string(&t).unwrap();
+        assert_eq!(json, "[0.0,0.5,1.0]");
+        let back: Times = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, t);
+        assert_eq!(log().channels[0].rate_hz(), Some(1.0));
     }
 
     #[test]

@@ -17,18 +17,19 @@ fn shared(rel: &str) -> PathBuf {
 /// stamp (log171's UBX3 does, and the DataFlash decoder warns about it) only the first comes
 /// back. Everything else must survive bit for bit.
 fn without_repeated_times(c: &Channel) -> Channel {
-    let mut out = Channel {
-        time: Vec::new(),
-        values: Vec::new(),
-        ..c.clone()
-    };
+    let mut time: Vec<f64> = Vec::new();
+    let mut values = Vec::new();
     for (t, v) in c.time.iter().zip(&c.values) {
-        if out.time.last().is_none_or(|last| t > last) {
-            out.time.push(*t);
-            out.values.push(*v);
+        if time.last().is_none_or(|last| t > last) {
+            time.push(*t);
+            values.push(*v);
         }
     }
-    out
+    Channel {
+        time: time.into(),
+        values,
+        ..c.clone()
+    }
 }
 
 fn assert_same_channels(a: &FlightLog, b: &FlightLog) {

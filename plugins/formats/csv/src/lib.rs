@@ -609,7 +609,7 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         }
     }
 
-    let mut signals: Vec<(String, Option<String>, Vec<f64>)> = table
+    let signals: Vec<(String, Option<String>, Vec<f64>)> = table
         .names
         .into_iter()
         .zip(table.units)
@@ -618,24 +618,17 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         .filter(|(i, _)| Some(*i) != time_index)
         .map(|(_, ((n, u), c))| (n, u, c))
         .collect();
-    let mut channels = Vec::with_capacity(signals.len());
-    let last = signals.pop();
-    for (name, unit, values) in signals {
-        channels.push(Channel {
+    // Every column shares the one time column.
+    let time = sysid_core::Times::from(time);
+    let channels: Vec<Channel> = signals
+        .into_iter()
+        .map(|(name, unit, values)| Channel {
             name,
             unit,
             time: time.clone(),
             values,
-        });
-    }
-    if let Some((name, unit, values)) = last {
-        channels.push(Channel {
-            name,
-            unit,
-            time,
-            values,
-        });
-    }
+        })
+        .collect();
 
     Ok(FlightLog {
         format: "csv".to_string(),

@@ -977,7 +977,7 @@ impl State {
             channels.push(Channel {
                 name: c.name,
                 unit,
-                time: c.time,
+                time: c.time.into(),
                 values,
             });
         }

@@ -15,7 +15,7 @@ fn flight(samples_per_topic: usize) -> FlightLog {
     let mut rng = Rng::new(7);
     let mut channels = Vec::new();
     for topic in 0..6 {
-        let time: Vec<f64> = (0..samples_per_topic)
+        let time: sysid_core::Times = (0..samples_per_topic)
             .map(|k| 1.0 + k as f64 * 0.004 + topic as f64 * 1e-4)
             .collect();
         for field in 0..8 {

@@ -959,7 +959,7 @@ impl Reading<'_> {
         }
         let mut reordered = 0usize;
         let mut dropped = 0usize;
-        let mut channels = Vec::with_capacity(bufs.len());
+        let mut channels: Vec<Channel> = Vec::with_capacity(bufs.len());
         for mut b in bufs {
             let (unsorted, d) = make_strictly_increasing(&mut b.ns, &mut b.values);
             reordered += usize::from(unsorted);
@@ -977,6 +977,12 @@ impl Reading<'_> {
                     dropped += 1;
                 }
             }
+            // The fields of one MCAP channel come one after another with the same stamps:
+            // they share one time vector (sysid_core::Times).
+            let time = match channels.last() {
+                Some(prev) if *prev.time == *time => prev.time.clone(),
+                _ => time.into(),
+            };
             channels.push(Channel {
                 name: b.name,
                 unit: b.unit,

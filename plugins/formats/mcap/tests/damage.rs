@@ -504,13 +504,13 @@ fn flipping_any_byte_of_a_sysid_written_file_never_panics() {
             Channel {
                 name: "A/x".into(),
                 unit: Some("m".into()),
-                time: t.clone(),
+                time: t.clone().into(),
                 values: t.clone(),
             },
             Channel {
                 name: "B/y[0]".into(),
                 unit: None,
-                time: t[..5].to_vec(),
+                time: t[..5].into(),
                 values: vec![1.0; 5],
             },
         ],

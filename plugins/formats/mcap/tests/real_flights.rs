@@ -35,18 +35,19 @@ fn same(a: f64, b: f64, bits: bool) -> bool {
 /// The channel with samples that repeat the previous time stamp removed (the first kept), as
 /// the MCAP decoder delivers channels: strictly increasing times.
 fn strictly_increasing(c: &Channel) -> Channel {
-    let mut out = Channel {
-        time: Vec::new(),
-        values: Vec::new(),
-        ..c.clone()
-    };
+    let mut time: Vec<f64> = Vec::new();
+    let mut values = Vec::new();
     for (t, v) in c.time.iter().zip(&c.values) {
-        if out.time.last().is_none_or(|l| t > l) {
-            out.time.push(*t);
-            out.values.push(*v);
+        if time.last().is_none_or(|l| t > l) {
+            time.push(*t);
+            values.push(*v);
         }
     }
-    out
+    Channel {
+        time: time.into(),
+        values,
+        ..c.clone()
+    }
 }
 
 /// Converts and decodes; returns the number of samples the decoder dropped for repeating a

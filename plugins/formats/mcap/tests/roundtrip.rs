@@ -15,7 +15,7 @@ fn channel(name: &str, unit: Option<&str>, time: Vec<f64>, values: Vec<f64>) -> 
     Channel {
         name: name.into(),
         unit: unit.map(String::from),
-        time,
+        time: time.into(),
         values,
     }
 }
@@ -253,7 +253,9 @@ fn bad_logs_are_refused_naming_the_channel() {
         "{err}"
     );
     let mut log = synthetic();
-    log.channels[0].time[3] = f64::NAN;
+    let mut t = log.channels[0].time.to_vec();
+    t[3] = f64::NAN;
+    log.channels[0].time = t.into();
     let err = write_mcap(&log, Cursor::new(Vec::new()), Encoding::Json).unwrap_err();
     assert!(
         err.to_string().contains("`IMU[0]/GyrX` has time NaN"),

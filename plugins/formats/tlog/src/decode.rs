@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavlinkVersion, Message};
-use sysid_core::log::{Channel, FlightLog, LogMessage, Metadata, ModeSegment};
+use sysid_core::log::{Channel, FlightLog, LogMessage, Metadata, ModeSegment, Times};
 use sysid_core::{Error, Result};
 
 use crate::frame::{self, Frame, Head, MAX_RECORD, TS_LEN};
@@ -685,21 +685,14 @@ fn finish(st: State) -> Result<DecodedTlog> {
         if g.not_increasing > 0 {
             backwards.push(format!("{head} ({} times)", g.not_increasing));
         }
-        let Group {
-            mut time, values, ..
-        } = g;
-        let n = comp.columns.len();
-        for (k, ((_, _, suffix), values)) in comp.columns.iter().zip(values).enumerate() {
-            // The last column takes the group's time vector rather than a copy.
-            let time = if k + 1 == n {
-                std::mem::take(&mut time)
-            } else {
-                time.clone()
-            };
+        let Group { time, values, .. } = g;
+        // Every field of the message shares its time vector.
+        let time = Times::from(time);
+        for ((_, _, suffix), values) in comp.columns.iter().zip(values) {
             channels.push(Channel {
                 name: format!("{head}/{suffix}"),
                 unit: None,
-                time,
+                time: time.clone(),
                 values,
             });
         }

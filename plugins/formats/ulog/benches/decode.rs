@@ -8,8 +8,9 @@
 //! script also decodes one real 100 MB log built from sample.ulg.
 //!
 //! `ulog_output_floor` times only what every decoder returning [`sysid_core::Channel`]s must
-//! do: allocate and write the same f64 vectors (time and values per channel) as the decoded
-//! log has, nothing decoded. It bounds the decode throughput from above on this machine.
+//! do: allocate and write the same f64 vectors (one time vector per topic instance, shared by
+//! its channels, and the values of each channel) as the decoded log has, nothing decoded. It
+//! bounds the decode throughput from above on this machine.
 //!
 //! With glibc's default settings most of both is the kernel handing out fresh pages: freed
 //! logs go back to the kernel between iterations (13.2 MB of output per sample.ulg). To see a
@@ -19,6 +20,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
+use sysid_core::Times;
 
 /// Bytes decoded per measured iteration.
 const TARGET: usize = 100_000_000;
@@ -64,18 +66,25 @@ fn output_floor(c: &mut Criterion) {
     let name = "sample.ulg";
     let bytes = read(name);
     let repeat = TARGET.div_ceil(bytes.len());
-    let lens: Vec<usize> = sysid_format_ulog::decode_bytes(&bytes)
-        .unwrap()
-        .channels
-        .iter()
-        .map(|c| c.len())
-        .collect();
+    // (samples, fields) of each topic instance: its channels share one time vector.
+    let log = sysid_format_ulog::decode_bytes(&bytes).unwrap();
+    let mut topics: Vec<(usize, usize)> = Vec::new();
+    for (i, c) in log.channels.iter().enumerate() {
+        match topics.last_mut() {
+            Some((_, fields)) if i > 0 && Times::ptr_eq(&log.channels[i - 1].time, &c.time) => {
+                *fields += 1
+            }
+            _ => topics.push((c.len(), 1)),
+        }
+    }
     group.throughput(Throughput::Bytes((bytes.len() * repeat) as u64));
     group.bench_function(format!("{name} x{repeat}"), |b| {
         b.iter(|| {
             for _ in 0..repeat {
-                let out: Vec<(Vec<f64>, Vec<f64>)> =
-                    lens.iter().map(|&n| (vec![0.5; n], vec![1.5; n])).collect();
+                let out: Vec<(Vec<f64>, Vec<Vec<f64>>)> = topics
+                    .iter()
+                    .map(|&(n, fields)| (vec![0.5; n], vec![vec![1.5; n]; fields]))
+                    .collect();
                 black_box(&out);
             }
         })

@@ -18,7 +18,7 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
-use sysid_core::{DecodeOptions, Decoder, FlightLog, Result};
+use sysid_core::{DecodeOptions, Decoder, FlightLog, Result, Times};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -81,7 +81,7 @@ fn main() -> ExitCode {
         "channels={} samples={} output_bytes={} warnings={} decode_seconds_median={:.6}",
         log.channels.len(),
         samples,
-        samples * 16,
+        output_bytes(&log),
         log.warnings.len(),
         seconds[seconds.len() / 2]
     );
@@ -93,6 +93,20 @@ fn main() -> ExitCode {
     }
     println!();
     ExitCode::SUCCESS
+}
+
+/// Bytes of f64 vectors the log holds: every value, and each shared time vector once (the
+/// channels of one topic instance share theirs and come one after another).
+fn output_bytes(log: &FlightLog) -> usize {
+    let values: usize = log.channels.iter().map(|c| c.values.len()).sum();
+    let times: usize = log
+        .channels
+        .iter()
+        .enumerate()
+        .filter(|(i, c)| *i == 0 || !Times::ptr_eq(&log.channels[i - 1].time, &c.time))
+        .map(|(_, c)| c.time.len())
+        .sum();
+    8 * (values + times)
 }
 
 /// Nanoseconds this thread has run on a CPU, if the kernel reports it.

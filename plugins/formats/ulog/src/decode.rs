@@ -11,7 +11,7 @@ use std::collections::{HashMap, VecDeque};
 use std::io::Read;
 
 use sysid_core::log::LogMessage;
-use sysid_core::{Channel, Error, FlightLog, Metadata, ModeSegment, Result};
+use sysid_core::{Channel, Error, FlightLog, Metadata, ModeSegment, Result, Times};
 
 use crate::format::{Formats, Kind, MAX_NAME, Shape, le_u64, parse_format};
 use crate::modes::nav_state_name;
@@ -748,36 +748,27 @@ impl Parser {
                 .collect();
             let mut columns = t.records.columns(size, &plan).into_iter();
             drop(t.records);
-            let mut time = columns.next().unwrap_or_default();
-            // A topic with nothing but a time stamp stays visible, with its sample count.
-            let raw_time = fields.is_empty().then(|| time.clone());
-            for x in &mut time {
-                *x /= 1e6;
-            }
+            let raw = columns.next().unwrap_or_default();
+            let time: Times = raw.iter().map(|&x| x / 1e6).collect();
             let backwards = time.windows(2).filter(|w| w[1] <= w[0]).count();
             if backwards > 0 {
                 unordered.push(format!("{}[{}] ({backwards}x)", t.name, t.multi_id));
             }
-            if let Some(values) = raw_time {
+            if fields.is_empty() {
+                // A topic with nothing but a time stamp stays visible, with its sample count.
                 channels.push(Channel {
                     name: format!("{prefix}timestamp"),
                     unit: None,
-                    values,
+                    values: raw,
                     time,
                 });
                 continue;
             }
-            let last = fields.len() - 1;
-            for (i, (f, values)) in fields.into_iter().zip(columns).enumerate() {
-                let time = if i == last {
-                    std::mem::take(&mut time)
-                } else {
-                    time.clone()
-                };
+            for (f, values) in fields.into_iter().zip(columns) {
                 channels.push(Channel {
                     name: f.name,
                     unit: None,
-                    time,
+                    time: time.clone(),
                     values,
                 });
             }

@@ -5,7 +5,7 @@
 mod common;
 
 use common::Writer;
-use sysid_core::Decoder;
+use sysid_core::{Decoder, Times};
 use sysid_format_ulog::{UlogDecoder, decode_bytes};
 
 fn record(ts: u64, rest: &[u8]) -> Vec<u8> {
@@ -124,6 +124,11 @@ fn channels_skip_padding_chars_and_the_time_stamp() {
     assert_eq!(nav.time, [1.0, 2.0, 3.0, 4.0, 5.0]);
     assert_eq!(nav.values, [2.0, 2.0, 17.0, 6.0, 6.0]);
     assert!(nav.unit.is_none());
+    // The fields of one topic instance share its time vector; other topics have their own.
+    let utc = &log.channels[1].time;
+    assert_eq!(*utc, [1.5, 1.6]);
+    assert!(Times::ptr_eq(utc, &log.channels[2].time));
+    assert!(!Times::ptr_eq(utc, &nav.time));
 }
 
 #[test]
