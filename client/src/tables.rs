@@ -425,9 +425,9 @@ pub fn compare_table(a: &str, b: &str, c: &pb::CompareModelsResponse) -> String 
         .map(|p| {
             vec![
                 p.name.clone(),
-                num(p.a),
-                num(p.b),
-                num(p.delta),
+                opt_num(p.a),
+                opt_num(p.b),
+                opt_num(p.delta),
                 opt_num(p.sigmas),
             ]
         })
@@ -748,16 +748,16 @@ mod tests {
             parameters: vec![
                 pb::ParameterDelta {
                     name: "a1".into(),
-                    a: -1.2,
-                    b: -1.0,
-                    delta: 0.2,
+                    a: Some(-1.2),
+                    b: Some(-1.0),
+                    delta: Some(0.2),
                     sigmas: Some(4.0),
                 },
                 pb::ParameterDelta {
                     name: "c1".into(),
-                    a: 0.5,
-                    b: f64::NAN,
-                    delta: f64::NAN,
+                    a: Some(0.5),
+                    b: None,
+                    delta: None,
                     sigmas: None,
                 },
             ],

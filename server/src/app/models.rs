@@ -269,16 +269,16 @@ fn deltas(a: &[pb::Parameter], b: &[pb::Parameter]) -> Vec<pb::ParameterDelta> {
         out.push(match in_b.get(&p.name) {
             Some(&(vb, sb)) => pb::ParameterDelta {
                 name: p.name.clone(),
-                a: p.value,
-                b: vb,
-                delta: vb - p.value,
+                a: Some(p.value),
+                b: Some(vb),
+                delta: Some(vb - p.value),
                 sigmas: sigmas(vb - p.value, p.std, sb),
             },
             None => pb::ParameterDelta {
                 name: p.name.clone(),
-                a: p.value,
-                b: f64::NAN,
-                delta: f64::NAN,
+                a: Some(p.value),
+                b: None,
+                delta: None,
                 sigmas: None,
             },
         });
@@ -286,9 +286,9 @@ fn deltas(a: &[pb::Parameter], b: &[pb::Parameter]) -> Vec<pb::ParameterDelta> {
     for p in b.iter().filter(|p| !in_a.contains_key(&p.name)) {
         out.push(pb::ParameterDelta {
             name: p.name.clone(),
-            a: f64::NAN,
-            b: p.value,
-            delta: f64::NAN,
+            a: None,
+            b: Some(p.value),
+            delta: None,
             sigmas: None,
         });
     }
@@ -1198,17 +1198,26 @@ pub(super) mod tests {
         assert_eq!(names, ["a1", "b1", "c1", "d1"]);
         // a1: delta = 0.5 - 1.0 = -0.5; combined std = sqrt(0.3^2 + 0.4^2) = 0.5; sigmas = 1.0.
         let a1 = &r.parameters[0];
-        assert_eq!((a1.a, a1.b), (1.0, 0.5));
-        assert!((a1.delta + 0.5).abs() < 1e-12);
+        assert_eq!((a1.a, a1.b), (Some(1.0), Some(0.5)));
+        assert!((a1.delta.unwrap() + 0.5).abs() < 1e-12);
         assert!((a1.sigmas.unwrap() - 1.0).abs() < 1e-12);
         // b1: delta = 0.5 but a has no std, so no sigmas.
-        assert!((r.parameters[1].delta - 0.5).abs() < 1e-12);
+        assert!((r.parameters[1].delta.unwrap() - 0.5).abs() < 1e-12);
         assert_eq!(r.parameters[1].sigmas, None);
-        // c1 only in a, d1 only in b: the missing side and the delta are NaN, no sigmas.
+        // c1 only in a, d1 only in b: the missing side, the delta and sigmas are absent.
         let c1 = &r.parameters[2];
-        assert!(c1.a == 5.0 && c1.b.is_nan() && c1.delta.is_nan() && c1.sigmas.is_none());
+        assert_eq!(
+            (c1.a, c1.b, c1.delta, c1.sigmas),
+            (Some(5.0), None, None, None)
+        );
         let d1 = &r.parameters[3];
-        assert!(d1.a.is_nan() && d1.b == 7.0 && d1.delta.is_nan() && d1.sigmas.is_none());
+        assert_eq!(
+            (d1.a, d1.b, d1.delta, d1.sigmas),
+            (None, Some(7.0), None, None)
+        );
+        // Over HTTP/JSON the absent side is null, not NaN.
+        let json = serde_json::to_value(c1).unwrap();
+        assert!(json["b"].is_null() && json["a"] == 5.0, "{json}");
 
         let m: serde_json::Value = serde_json::from_str(&r.metrics_json).unwrap();
         assert_eq!(m["a"]["model_id"], a.as_str());
