@@ -13,7 +13,7 @@ use std::io::Read;
 use sysid_core::log::LogMessage;
 use sysid_core::{Channel, Error, FlightLog, Metadata, ModeSegment, Result, Times};
 
-use crate::format::{Formats, Kind, MAX_NAME, Shape, le_u64, parse_format};
+use crate::format::{Formats, Kind, MAX_NAME, Shape, le_u64, lossy, parse_format};
 use crate::modes::nav_state_name;
 use crate::stream::Stream;
 
@@ -351,8 +351,8 @@ fn key_value(p: &[u8]) -> Option<(Cow<'_, str>, String, &[u8])> {
     let len = usize::from(*p.first()?);
     let key = p.get(1..1 + len)?;
     let space = key.iter().position(|&b| b == b' ')?;
-    let ty = String::from_utf8_lossy(&key[..space]);
-    let name = String::from_utf8_lossy(&key[space + 1..]).into_owned();
+    let ty = lossy(&key[..space]);
+    let name = lossy(&key[space + 1..]).into_owned();
     Some((ty, name, &p[1 + len..]))
 }
 
@@ -380,9 +380,7 @@ fn number(ty: &str, b: &[u8]) -> Option<f64> {
 /// their length when long).
 fn info_text(ty: &str, b: &[u8]) -> String {
     if ty.starts_with("char[") {
-        return String::from_utf8_lossy(b)
-            .trim_end_matches('\0')
-            .to_string();
+        return lossy(b).trim_end_matches('\0').to_string();
     }
     if let Some(t) = number_text(ty, b) {
         return t;
@@ -552,7 +550,7 @@ impl Parser {
         if self.subs.len() <= id {
             self.subs.resize(id + 1, NO_TOPIC);
         }
-        let name = String::from_utf8_lossy(&p[3..]).into_owned();
+        let name = lossy(&p[3..]).into_owned();
         let key = (name, multi_id);
         if let Some(&ti) = self.topic_ids.get(&key) {
             self.subs[id] = ti;
@@ -605,7 +603,7 @@ impl Parser {
             self.issues.add(
                 "ignored format definitions inside the data section",
                 off,
-                || String::from_utf8_lossy(&p[..p.len().min(60)]).into_owned(),
+                || lossy(&p[..p.len().min(60)]).into_owned(),
             );
             return;
         }
@@ -675,7 +673,7 @@ impl Parser {
             return;
         }
         let ts = le_u64(&p[head - 8..head]);
-        let text = String::from_utf8_lossy(&p[head..]);
+        let text = lossy(&p[head..]);
         let text = if typ == b'C' {
             format!("[tag {}] {text}", u16::from_le_bytes([p[1], p[2]]))
         } else {

@@ -90,6 +90,17 @@ fn arr<const N: usize>(b: &[u8]) -> [u8; N] {
     a
 }
 
+/// `b` as text, invalid UTF-8 replaced as `String::from_utf8_lossy` does. Valid text (all of
+/// a real log) takes `str::from_utf8`, which checks ASCII a word at a time, where the lossy
+/// decoder walks byte by byte: names, definitions and parameters are a tenth of a small log's
+/// decoding time.
+pub(crate) fn lossy(b: &[u8]) -> std::borrow::Cow<'_, str> {
+    match std::str::from_utf8(b) {
+        Ok(s) => std::borrow::Cow::Borrowed(s),
+        Err(_) => String::from_utf8_lossy(b),
+    }
+}
+
 /// Little-endian u64 from the first 8 bytes of `b` (at least 8 long).
 pub(crate) fn le_u64(b: &[u8]) -> u64 {
     u64::from_le_bytes(arr(b))
@@ -138,7 +149,7 @@ impl Format {
 /// inside a multi-byte UTF-8 sequence, so the pieces are exactly those of splitting the
 /// string); `str::split` with a `char` pattern costs a `memchr` call per short piece.
 pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
-    let owned = String::from_utf8_lossy(payload).into_owned();
+    let owned = lossy(payload).into_owned();
     let text = owned.as_bytes();
     // Where a piece cut from `text` starts in it.
     let at = |piece: &[u8]| piece.as_ptr() as usize - text.as_ptr() as usize;
