@@ -3,7 +3,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::Read;
 
-use sysid_core::log::{Channel, FlightLog, LogMessage, Metadata, ModeSegment};
+use sysid_core::log::{Channel, FlightLog, LogMessage, Metadata, ModeSegment, Times};
 use sysid_core::{Error, Result};
 
 use crate::format::{
@@ -143,21 +143,36 @@ impl Group {
     }
 
     /// Flushes and gives every channel its times; the channels are free for another group.
+    ///
+    /// Channels with no samples before this group (the usual case: a group is released at the
+    /// end of the log) share the group's times as one [`Times`]; a channel that already has
+    /// samples (its name came back after an FMTU) gets them appended to its own copy.
     fn release(&mut self, chans: &mut [ChanBuf]) {
         self.flush(chans);
-        let n = self.chans.len();
-        for (k, &c) in self.chans.iter().enumerate() {
+        let fresh = self.chans.iter().all(|&c| {
+            chans
+                .get(c as usize)
+                .is_none_or(|ch| ch.time.is_empty() && ch.shared.is_none())
+        });
+        if fresh {
+            let times = Times::from(std::mem::take(&mut self.times));
+            for &c in &self.chans {
+                if let Some(ch) = chans.get_mut(c as usize) {
+                    ch.unordered |= self.unordered;
+                    ch.shared = Some(times.clone());
+                    ch.owned = false;
+                }
+            }
+            return;
+        }
+        for &c in &self.chans {
             if let Some(ch) = chans.get_mut(c as usize) {
-                let joins_in_order = match (ch.time.last(), self.times.first()) {
-                    (Some(a), Some(b)) => b > a,
+                let joins_in_order = match (ch.last_time(), self.times.first()) {
+                    (Some(a), Some(&b)) => b > a,
                     _ => true,
                 };
                 ch.unordered |= self.unordered || !joins_in_order;
-                if k + 1 == n && ch.time.is_empty() {
-                    ch.time = std::mem::take(&mut self.times);
-                } else {
-                    ch.time.extend_from_slice(&self.times);
-                }
+                ch.times_mut().extend_from_slice(&self.times);
                 ch.owned = false;
             }
         }
@@ -187,7 +202,10 @@ struct Plan {
 #[derive(Debug, Default)]
 struct ChanBuf {
     name: String,
+    /// Times of the samples so far, unless they are in `shared`.
     time: Vec<f64>,
+    /// The times, shared with the other channels of a released group; `time` is then empty.
+    shared: Option<Times>,
     values: Vec<f64>,
     unit_id: u8,
     mult_id: u8,
@@ -197,6 +215,30 @@ struct ChanBuf {
     owned: bool,
     /// Some time stamp is not after the one before it.
     unordered: bool,
+}
+
+impl ChanBuf {
+    fn last_time(&self) -> Option<f64> {
+        match &self.shared {
+            Some(t) => t.last().copied(),
+            None => self.time.last().copied(),
+        }
+    }
+
+    /// The times as this channel's own vector, copied out of `shared` if need be.
+    fn times_mut(&mut self) -> &mut Vec<f64> {
+        if let Some(t) = self.shared.take() {
+            self.time = t.to_vec();
+        }
+        &mut self.time
+    }
+
+    fn take_times(&mut self) -> Vec<f64> {
+        match self.shared.take() {
+            Some(t) => t.to_vec(),
+            None => std::mem::take(&mut self.time),
+        }
+    }
 }
 
 /// A contiguous run of bytes that were not part of a decoded record.
@@ -905,7 +947,7 @@ impl State {
                 continue;
             }
             let old = &mut self.chans[c as usize];
-            let times = std::mem::take(&mut old.time);
+            let times = old.take_times();
             let values = std::mem::take(&mut old.values);
             kill(&mut self.chans, &mut self.by_name, c);
             for ((&t, &v), &inst) in times.iter().zip(&values).zip(&inst_values) {
@@ -922,10 +964,10 @@ impl State {
                     )[0]
                 });
                 let ch = &mut self.chans[target as usize];
-                if ch.time.last().is_some_and(|&last| not_after(t, last)) {
+                if ch.last_time().is_some_and(|last| not_after(t, last)) {
                     ch.unordered = true;
                 }
-                ch.time.push(t);
+                ch.times_mut().push(t);
                 ch.values.push(v);
             }
         }
@@ -958,7 +1000,7 @@ impl State {
             ));
         }
 
-        let mut channels = Vec::with_capacity(self.chans.len());
+        let mut channels: Vec<Channel> = Vec::with_capacity(self.chans.len());
         let mut not_increasing = Vec::new();
         for c in std::mem::take(&mut self.chans) {
             if !c.alive {
@@ -974,10 +1016,20 @@ impl State {
             if c.unordered {
                 not_increasing.push(c.name.clone());
             }
+            // Channels whose times were appended to one by one (their group was released
+            // more than once, e.g. around a late FMTU) still share when the times agree: the
+            // fields of one message come one after another.
+            let time = match c.shared {
+                Some(t) => t,
+                None => match channels.last() {
+                    Some(prev) if same_bits(&prev.time, &c.time) => prev.time.clone(),
+                    _ => Times::from(c.time),
+                },
+            };
             channels.push(Channel {
                 name: c.name,
                 unit,
-                time: c.time.into(),
+                time,
                 values,
             });
         }
@@ -1198,6 +1250,10 @@ fn make_group(
         .collect()
 }
 
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 fn set_units(ch: &mut ChanBuf, fmt: &Format, col: usize) {
     if fmt.has_fmtu {
         ch.unit_id = fmt.unit_ids.get(col).copied().unwrap_or(0);
@@ -1210,6 +1266,7 @@ fn kill(chans: &mut [ChanBuf], by_name: &mut HashMap<String, u32>, c: u32) {
         by_name.remove(&ch.name);
         ch.alive = false;
         ch.time = Vec::new();
+        ch.shared = None;
         ch.values = Vec::new();
     }
 }

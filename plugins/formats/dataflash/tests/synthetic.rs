@@ -6,6 +6,7 @@
 mod common;
 
 use common::{fmt, fmt_of_fmt, padded, rec};
+use sysid_core::Times;
 use sysid_format_dataflash::{DataflashDecoder, DecodedLog};
 
 fn ok(bytes: &[u8]) -> DecodedLog {
@@ -124,6 +125,31 @@ fn every_format_character_decodes_to_the_value_pymavlink_gives() {
     assert_eq!(d.log.channels.len(), 13 + 3 + 32);
     assert!(d.log.channel("MORE/n").is_none());
     assert!(d.log.channel("NUMS/TimeUS").is_none());
+}
+
+#[test]
+fn the_channels_of_one_message_share_its_time_vector() {
+    let mut l = modern_head();
+    l.extend(fmt(0x82, "ATT", "Qff", "TimeUS,Roll,Pitch"));
+    l.extend(fmt(0x83, "BARO", "Qf", "TimeUS,Alt"));
+    for k in 1..4u64 {
+        let mut b = (k * 1_000_000).to_le_bytes().to_vec();
+        b.extend(1.5f32.to_le_bytes());
+        b.extend(2.5f32.to_le_bytes());
+        l.extend(rec(0x82, &b));
+        let mut b = (k * 1_000_000 + 500_000).to_le_bytes().to_vec();
+        b.extend(7.0f32.to_le_bytes());
+        l.extend(rec(0x83, &b));
+    }
+    let d = ok(&l);
+    let roll = d.log.channel("ATT/Roll").unwrap();
+    let pitch = d.log.channel("ATT/Pitch").unwrap();
+    let alt = d.log.channel("BARO/Alt").unwrap();
+    assert_eq!(roll.time, [1.0, 2.0, 3.0]);
+    assert_eq!(pitch.values, [2.5, 2.5, 2.5]);
+    assert!(Times::ptr_eq(&roll.time, &pitch.time));
+    assert_eq!(alt.time, [1.5, 2.5, 3.5]);
+    assert!(!Times::ptr_eq(&roll.time, &alt.time));
 }
 
 #[test]
