@@ -13,7 +13,7 @@
 //! bounds the decode throughput from above on this machine.
 //!
 //! With glibc's default settings most of both is the kernel handing out fresh pages: freed
-//! logs go back to the kernel between iterations (13.2 MB of output per sample.ulg). To see a
+//! logs go back to the kernel between iterations (7.1 MB of output per sample.ulg). To see a
 //! process whose allocator keeps its memory, run with
 //! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`.
 #![allow(clippy::unwrap_used, missing_docs)]

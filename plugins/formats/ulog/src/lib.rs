@@ -62,47 +62,52 @@
 //! the byte level, and shared; channel names are built once while flattening. Nothing is
 //! allocated per sample or hashed per message.
 //!
-//! Most of the cost is the output itself. A [`sysid_core::Channel`] owns f64 time and value
-//! vectors, so `sample.ulg` (4.05 MB) decodes to 13.2 MB and a 100 MB log to 331 MB: 3.3 bytes
-//! out per byte in, where pyulog keeps the raw records (about 1x). With glibc's default malloc
-//! settings every log gets that memory fresh from the kernel, and on this machine the page
-//! faults cost about as much as the decoding; the `ulog_output_floor` bench (allocate and
-//! write the same vectors, decode nothing) bounds the throughput from above.
+//! Most of the cost is the output itself. The channels of one topic instance share one time
+//! vector ([`sysid_core::Times`]), so `sample.ulg` (4.05 MB) decodes to 7.1 MB and a 100 MB
+//! log to 178 MB: 1.8 bytes out per byte in (3.3 before the time vector was shared), where
+//! pyulog keeps the raw records (about 1x). With glibc's default malloc settings a log gets
+//! much of that memory fresh from the kernel, and on this machine (a VM: a page fault costs
+//! 1.5-2.5 us, with memory-cgroup accounting) the page faults still cost about as much as the
+//! decoding; the `ulog_output_floor` bench (allocate and write the same vectors, decode
+//! nothing) bounds the throughput from above.
 //!
-//! `bench/ulog_vs_pyulog.sh` (2026-12-13, 2 shared cores, load average 4.5-6.5 for the whole
-//! run): CPU time per decode streaming the file from disk as `sysid` does, at least 100 MB per
-//! process, median of 5 interleaved rounds, against `pyulog.ULog(path)` (1.3.0, best of 3 in
-//! one process, CPU time). "Kept" runs with glibc keeping freed memory
+//! `bench/ulog_vs_pyulog.sh` (2026-12-13, commit `e566eb2`, 2 shared cores, load average
+//! 1.9-2.8 for the whole run): CPU time per decode streaming the file from disk as `sysid`
+//! does, at least 100 MB per process, median of 5 interleaved rounds, against
+//! `pyulog.ULog(path)` (1.3.0, best of 3 in one process, CPU time). "Kept" runs with glibc
+//! keeping freed memory
 //! (`GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`),
 //! as a long-running process that decodes log after log would with a caching allocator. The
-//! "before" column is the same script run just before on the sources of commit `dfa2113`
-//! (ratio with defaults / kept).
+//! "unshared" column is the same script on commit `f22ef3b` (every channel with its own time
+//! vector; ratio with defaults / kept).
 //!
-//! | log | MB | MB/s | kept | pyulog MB/s | ratio | kept | before | peak RSS |
+//! | log | MB | MB/s | kept | pyulog MB/s | ratio | kept | unshared | peak RSS |
 //! |---|---|---|---|---|---|---|---|---|
-//! | sample.ulg | 4.05 | 368 | 656 | 48.3 | 8.5x | 15.5x | 7.7x / 13.2x | 17.6 MB |
-//! | sample_appended_multiple.ulg | 0.49 | 495 | 633 | 38.2 | 13.7x | 17.1x | 12.4x / 15.4x | 4.2 MB |
-//! | sample_log_small.ulg | 0.92 | 629 | 576 | 39.9 | 15.8x | 15.6x | 13.6x / 15.4x | 5.9 MB |
-//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 451 | 615 | 50.3 | 9.4x | 12.5x | 7.0x / 10.0x | 10.4 MB |
-//! | sample_px4_events.ulg | 1.56 | 554 | 678 | 35.9 | 16.4x | 18.6x | 10.0x / 11.1x | 8.4 MB |
-//! | sample.ulg's data x25 (one log) | 100.47 | 373 | | 45.9 | 8.1x | | 5.1x | 395 MB |
+//! | sample.ulg | 4.05 | 826 | 1550 | 50.5 | 15.9x | 29.8x | 8.5x / 15.5x | 11.9 MB |
+//! | sample_appended_multiple.ulg | 0.49 | 620 | 791 | 42.9 | 14.7x | 18.4x | 13.7x / 17.1x | 3.7 MB |
+//! | sample_log_small.ulg | 0.92 | 700 | 855 | 43.6 | 16.7x | 20.0x | 15.8x / 15.6x | 4.7 MB |
+//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 774 | 1020 | 54.3 | 14.2x | 18.8x | 9.4x / 12.5x | 6.9 MB |
+//! | sample_px4_events.ulg | 1.56 | 749 | 938 | 39.8 | 19.3x | 24.1x | 16.4x / 18.6x | 6.2 MB |
+//! | sample.ulg's data x25 (one log) | 100.47 | 528 | | 55.3 | 9.5x | | 8.1x | 273 MB |
+//!
+//! Wall-clock ratios in the same run are 1-3 points higher (16.5x-20.8x with defaults,
+//! 20.6x-33.0x kept, 9.6x on the 100 MB log). From memory (criterion, one process decoding
+//! >= 100 MB per iteration, wall clock, against pyulog's wall-clock rate) the ratios were
+//! 32.5x (`sample.ulg`), 19.5x, 23.0x, 20.3x and 23.7x, and the output floor 228x.
 //!
 //! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log). On the
-//! 100 MB log it is 3.9x the file, of which the returned channels are 3.3x (331 MB), against
-//! 4.2x before; pyulog needs 94 MB above its import there. The same loop from memory (the
-//! criterion bench's setting) went 1.1-1.6x faster in CPU time with this tuning, interleaved
-//! old against new (e.g. `sample_log_small.ulg` 1.81 -> 1.17 ms, `sample.ulg` 10.2 -> 9.0 ms
-//! per decode). At quieter moments earlier the same day (load 2.5-3, `perf stat -e task-clock`
-//! of `ulog_decode sample.ulg --mem --repeat 100`, best of 3-7) `sample.ulg` took 2.65-2.7 ms
-//! with kept memory (1.5 GB/s) and 6.5-8.1 ms with glibc's defaults; pyulog had taken 87.5 ms
-//! at load 1.5 (wall clock, best of 3): about 32x and 11-13x, but not from one run.
+//! 100 MB log it is 2.7x the file, of which the returned channels are 1.8x (178 MB), against
+//! 3.9x before sharing; pyulog needs 94 MB above its import there.
 //!
-//! So the goal of issue 3, 25x pyulog, is not met as measured here: the ratio is 8-19x and
-//! depends more on the allocator and the machine's load than on the decoder. What would move
-//! it is the output contract (each `Channel` repeats its topic's time vector: sharing it
-//! would halve the bytes written and faulted in) or an allocator that keeps memory, not this
-//! decoder's inner loop: with glibc's defaults, the page faults for the output of
-//! `sample.ulg` now cost about as much CPU time as all the decoding.
+//! So the goal of issue 3, 25x pyulog, is met on `sample.ulg` with kept memory and from
+//! memory, not on the smaller logs nor with glibc's defaults nor on the 100 MB log in a fresh
+//! process. What is left there: in a fresh process the 100 MB log's 67 k page faults are
+//! about 60% of its CPU time (`perf stat`: 0.09-0.13 of 0.15-0.17 s in the kernel), and on the small
+//! logs the fixed costs are spread thin (parsing definitions, info and parameter maps,
+//! allocation: none above 10%). Converting each topic's records to columns a block at a time
+//! during the pass (no raw records kept, columns grown by doubling) was tried: it removed a
+//! quarter of the page faults on the 100 MB log but was slower on every repeated decode
+//! (reallocation copies, glibc's dynamic mmap threshold), so the records stay.
 //!
 //! # Why not the `px4-ulog` crate
 //!
