@@ -91,8 +91,8 @@
 //! | sample.ulg's data x25 (one log) | 100.47 | 528 | | 55.3 | 9.5x | | 8.1x | 273 MB |
 //!
 //! Wall-clock ratios in the same run are 1-3 points higher (16.5x-20.8x with defaults,
-//! 20.6x-33.0x kept, 9.6x on the 100 MB log). From memory (criterion, one process decoding
-//! >= 100 MB per iteration, wall clock, against pyulog's wall-clock rate) the ratios were
+//! 20.6x-33.0x kept, 9.6x on the 100 MB log). From memory (criterion, one process decoding at
+//! least 100 MB per iteration, wall clock, against pyulog's wall-clock rate) the ratios were
 //! 32.5x (`sample.ulg`), 19.5x, 23.0x, 20.3x and 23.7x, and the output floor 228x.
 //!
 //! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log). On the
