@@ -3,7 +3,7 @@
 //!
 //! The channels of one message stream (a ULog topic instance, a DataFlash message type and
 //! instance, an MCAP channel, a tlog message) are sampled at the same instants, so their time
-//! vector is shared: [`Times`] is a reference-counted slice, cloned in O(1). Without sharing a
+//! vector is shared: [`Times`] is a reference-counted vector, cloned in O(1). Without sharing a
 //! decoder writes one f64 of time per f64 of value, doubling its output and, for logs of
 //! hundreds of MB, spending as long in page faults as in decoding. Channels that happen to
 //! share a [`Times`] can be recognised with [`Times::ptr_eq`] (one topic per group on export).
@@ -19,11 +19,12 @@ use crate::error::{Error, Result};
 
 /// Sample times in seconds, immutable and shared by every channel of one message stream.
 ///
-/// Derefs to `[f64]`; build it from a `Vec<f64>` (`.into()`, one copy) or an iterator
+/// Derefs to `[f64]`; build it from a `Vec<f64>` (`.into()`, which keeps the vector's buffer:
+/// no copy, as a decoder's time column is often the largest vector it has) or an iterator
 /// (`collect()`), clone it to give another channel the same instants without copying them.
 /// Equality compares the values, serde reads and writes a plain sequence of numbers.
 #[derive(Clone, Default, PartialEq)]
-pub struct Times(Arc<[f64]>);
+pub struct Times(Arc<Vec<f64>>);
 
 impl Times {
     /// True when `a` and `b` are the same shared vector (not merely equal values).
@@ -52,25 +53,25 @@ impl AsRef<[f64]> for Times {
 
 impl From<Vec<f64>> for Times {
     fn from(v: Vec<f64>) -> Self {
-        Times(v.into())
+        Times(Arc::new(v))
     }
 }
 
 impl From<&[f64]> for Times {
     fn from(v: &[f64]) -> Self {
-        Times(v.into())
+        Times(Arc::new(v.to_vec()))
     }
 }
 
 impl<const N: usize> From<[f64; N]> for Times {
     fn from(v: [f64; N]) -> Self {
-        Times(Arc::from(v.as_slice()))
+        Times(Arc::new(v.to_vec()))
     }
 }
 
 impl FromIterator<f64> for Times {
     fn from_iter<I: IntoIterator<Item = f64>>(iter: I) -> Self {
-        Times(iter.into_iter().collect())
+        Times(Arc::new(iter.into_iter().collect()))
     }
 }
 

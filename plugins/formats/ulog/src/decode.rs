@@ -746,18 +746,23 @@ impl Parser {
                 .collect();
             let mut columns = t.records.columns(size, &plan).into_iter();
             drop(t.records);
-            let raw = columns.next().unwrap_or_default();
-            let time: Times = raw.iter().map(|&x| x / 1e6).collect();
+            let mut time = columns.next().unwrap_or_default();
+            // A topic with nothing but a time stamp stays visible, with its sample count.
+            let raw_time = fields.is_empty().then(|| time.clone());
+            for x in &mut time {
+                *x /= 1e6;
+            }
+            // Moved, not copied: one time vector per topic, shared by its fields.
+            let time = Times::from(time);
             let backwards = time.windows(2).filter(|w| w[1] <= w[0]).count();
             if backwards > 0 {
                 unordered.push(format!("{}[{}] ({backwards}x)", t.name, t.multi_id));
             }
-            if fields.is_empty() {
-                // A topic with nothing but a time stamp stays visible, with its sample count.
+            if let Some(values) = raw_time {
                 channels.push(Channel {
                     name: format!("{prefix}timestamp"),
                     unit: None,
-                    values: raw,
+                    values,
                     time,
                 });
                 continue;
