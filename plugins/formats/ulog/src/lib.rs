@@ -71,8 +71,8 @@
 //! decoding; the `ulog_output_floor` bench (allocate and write the same vectors, decode
 //! nothing) bounds the throughput from above.
 //!
-//! `bench/ulog_vs_pyulog.sh` (2026-12-13, commit `e566eb2`, 2 shared cores, load average
-//! 1.9-2.8 for the whole run): CPU time per decode streaming the file from disk as `sysid`
+//! `bench/ulog_vs_pyulog.sh` (2026-12-13, commit `d67de95`, 2 shared cores, load average
+//! 1.0-1.6 for the whole run): CPU time per decode streaming the file from disk as `sysid`
 //! does, at least 100 MB per process, median of 5 interleaved rounds, against
 //! `pyulog.ULog(path)` (1.3.0, best of 3 in one process, CPU time). "Kept" runs with glibc
 //! keeping freed memory
@@ -83,31 +83,34 @@
 //!
 //! | log | MB | MB/s | kept | pyulog MB/s | ratio | kept | unshared | peak RSS |
 //! |---|---|---|---|---|---|---|---|---|
-//! | sample.ulg | 4.05 | 826 | 1550 | 50.5 | 15.9x | 29.8x | 8.5x / 15.5x | 11.9 MB |
-//! | sample_appended_multiple.ulg | 0.49 | 620 | 791 | 42.9 | 14.7x | 18.4x | 13.7x / 17.1x | 3.7 MB |
-//! | sample_log_small.ulg | 0.92 | 700 | 855 | 43.6 | 16.7x | 20.0x | 15.8x / 15.6x | 4.7 MB |
-//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 774 | 1020 | 54.3 | 14.2x | 18.8x | 9.4x / 12.5x | 6.9 MB |
-//! | sample_px4_events.ulg | 1.56 | 749 | 938 | 39.8 | 19.3x | 24.1x | 16.4x / 18.6x | 6.2 MB |
-//! | sample.ulg's data x25 (one log) | 100.47 | 528 | | 55.3 | 9.5x | | 8.1x | 273 MB |
+//! | sample.ulg | 4.05 | 906 | 1424 | 47.4 | 18.9x | 29.7x | 8.5x / 15.5x | 12.0 MB |
+//! | sample_appended_multiple.ulg | 0.49 | 679 | 545 | 41.1 | 16.6x | 13.3x | 13.7x / 17.1x | 3.6 MB |
+//! | sample_log_small.ulg | 0.92 | 618 | 765 | 41.7 | 14.8x | 18.6x | 15.8x / 15.6x | 4.5 MB |
+//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 674 | 860 | 53.1 | 13.2x | 16.1x | 9.4x / 12.5x | 6.9 MB |
+//! | sample_px4_events.ulg | 1.56 | 676 | 863 | 37.6 | 18.0x | 22.7x | 16.4x / 18.6x | 6.2 MB |
+//! | sample.ulg's data x25 (one log) | 100.47 | 438 | | 48.4 | 8.5x | | 8.1x | 272 MB |
 //!
-//! Wall-clock ratios in the same run are 1-3 points higher (16.5x-20.8x with defaults,
-//! 20.6x-33.0x kept, 9.6x on the 100 MB log). From memory (criterion, one process decoding at
+//! Wall-clock ratios in the same run are 1-4 points higher (15.4x-22.4x with defaults,
+//! 14.4x-34.3x kept, 8.2x on the 100 MB log). From memory (criterion, one process decoding at
 //! least 100 MB per iteration, wall clock, against pyulog's wall-clock rate) the ratios were
-//! 32.5x (`sample.ulg`), 19.5x, 23.0x, 20.3x and 23.7x, and the output floor 228x.
+//! 37.2x (`sample.ulg`), 20.5x, 22.4x, 19.9x and 25.1x, and the output floor 247x. The small
+//! logs vary by about 20% from run to run (an earlier run of the same code, at load 1.9-2.8,
+//! had `sample_appended_multiple.ulg` at 14.7x / 18.4x).
 //!
 //! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log). On the
 //! 100 MB log it is 2.7x the file, of which the returned channels are 1.8x (178 MB), against
 //! 3.9x before sharing; pyulog needs 94 MB above its import there.
 //!
 //! So the goal of issue 3, 25x pyulog, is met on `sample.ulg` with kept memory and from
-//! memory, not on the smaller logs nor with glibc's defaults nor on the 100 MB log in a fresh
-//! process. What is left there: in a fresh process the 100 MB log's 67 k page faults are
-//! about 60% of its CPU time (`perf stat`: 0.09-0.13 of 0.15-0.17 s in the kernel), and on the small
-//! logs the fixed costs are spread thin (parsing definitions, info and parameter maps,
-//! allocation: none above 10%). Converting each topic's records to columns a block at a time
-//! during the pass (no raw records kept, columns grown by doubling) was tried: it removed a
-//! quarter of the page faults on the 100 MB log but was slower on every repeated decode
-//! (reallocation copies, glibc's dynamic mmap threshold), so the records stay.
+//! memory (and on `sample_px4_events.ulg` from memory), not on the other logs nor with
+//! glibc's defaults nor on the 100 MB log in a fresh process. What is left there: in a fresh
+//! process the 100 MB log's 66 k page faults are about 60% of its CPU time (`perf stat`:
+//! 0.09-0.13 of 0.15-0.17 s in the kernel), and on the small logs the fixed costs are spread
+//! thin (parsing definitions, info and parameter maps, allocation: none above 10%).
+//! Converting each topic's records to columns a block at a time during the pass (no raw
+//! records kept, columns grown by doubling) was tried: it removed a quarter of the page
+//! faults on the 100 MB log but was slower on every repeated decode (reallocation copies,
+//! glibc's dynamic mmap threshold), so the records stay.
 //!
 //! # Why not the `px4-ulog` crate
 //!
