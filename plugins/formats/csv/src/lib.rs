@@ -1,8 +1,14 @@
 //! `sysid-format-csv`: the decoder for delimited text logs, CSV and DaISy `.dat` files.
 //!
 //! What it is: a streaming [`Decoder`] (id `csv`) that turns a table of numbers into one
-//! [`Channel`] per column, all sharing the time vector. It reads one line at a time through a
-//! `BufReader` and never holds the whole file as text.
+//! [`Channel`] per column, all sharing the time vector. It reads one line at a time from a
+//! buffer of a few hundred KiB and never holds the whole file as text.
+//!
+//! Speed: data rows take a fast path that parses each number straight from the line's bytes
+//! (no UTF-8 check, no field list) and gives up on the first byte it does not expect (a
+//! quote, a decimal comma, an empty cell, text, a wrong field count); the row then takes the
+//! general path, which reads it by the rules below and gives the error. A row the fast path
+//! accepts is read exactly as the general path would read it.
 //!
 //! What it is not: no general CSV library (no multi-line quoted fields, no dates, no string
 //! columns), no resampling, no unit conversion other than of the time column.
@@ -33,7 +39,7 @@ use std::io::Read;
 use sysid_core::log::median_period;
 use sysid_core::{Channel, DecodeOptions, Decoder, Error, FlightLog, Metadata, Result};
 
-use crate::lines::{Line, LineReader};
+use crate::lines::{Line, LineReader, RawLine};
 use crate::split::{Sep, has_trailing_sep, merge_unit_tokens, name_and_unit, split_quoted};
 
 /// The longest line accepted, in bytes (1 MiB).
@@ -101,10 +107,14 @@ fn sniff_text(head: &[u8]) -> bool {
 }
 
 fn is_skipped(text: &str) -> bool {
+    is_skipped_bytes(text.as_bytes())
+}
+
+fn is_skipped_bytes(bytes: &[u8]) -> bool {
     // Bytes, not `str::starts_with`: this runs on every line and must stay a few instructions.
-    match text.bytes().find(|b| !b.is_ascii_whitespace()) {
+    match bytes.iter().find(|b| !b.is_ascii_whitespace()) {
         None => true,
-        Some(b) => b == b'#' || b == b'%',
+        Some(&b) => b == b'#' || b == b'%',
     }
 }
 
@@ -316,42 +326,105 @@ impl Table {
                 },
             ));
         }
+        self.accept_row(line.no, line.offset)
+    }
+
+    /// The fast path for a data row (see the crate documentation): true when it read the row
+    /// into `self.row`, false when the row must take [`Table::push_line`].
+    fn parse_fast(&mut self, bytes: &[u8]) -> bool {
+        let sep = match self.sep {
+            Sep::Semicolon => Some(b';'),
+            Sep::Comma => Some(b','),
+            Sep::Tab => Some(b'\t'),
+            Sep::Whitespace => None,
+        };
+        let bytes = match (self.trailing_sep, sep) {
+            (true, Some(s)) => strip_trailing_sep_bytes(bytes, s),
+            _ => bytes,
+        };
+        // The blanks `trim_ascii` (separated files) or `split_ascii_whitespace` would remove.
+        let blank = |b: u8| b.is_ascii_whitespace() && Some(b) != sep;
+        let n = self.names.len();
+        self.row.clear();
+        let mut pos = 0;
+        for col in 0..n {
+            while pos < bytes.len() && blank(bytes[pos]) {
+                pos += 1;
+            }
+            let Ok((v, used)) = fast_float2::parse_partial::<f64, _>(&bytes[pos..]) else {
+                return false;
+            };
+            pos += used;
+            self.row.push(v);
+            let after = pos;
+            while pos < bytes.len() && blank(bytes[pos]) {
+                pos += 1;
+            }
+            if col + 1 == n {
+                break;
+            }
+            match sep {
+                Some(s) if bytes.get(pos) == Some(&s) => pos += 1,
+                // Whitespace files: a run of blanks, then the next field.
+                None if pos > after => {}
+                _ => return false,
+            }
+        }
+        pos == bytes.len()
+    }
+
+    /// Pushes one data row: [`Table::parse_fast`] when it can, else [`Table::push_line`].
+    fn push_raw(&mut self, raw: &RawLine<'_>) -> Result<()> {
+        if self.parse_fast(raw.bytes) {
+            self.accept_row(raw.no, raw.offset)
+        } else {
+            self.push_line(&raw.text()?)
+        }
+    }
+
+    /// Checks the time of the row in `self.row` (line `no` at `offset`) and appends the row.
+    fn accept_row(&mut self, no: usize, offset: u64) -> Result<()> {
         if let Some(tc) = &self.time {
             let t = self.row[tc.index] * tc.scale;
             let name = &self.names[tc.index];
             if !t.is_finite() {
                 return Err(fail(
-                    Some(line.offset),
-                    format!(
-                        "line {}: time `{name}` is {t}; times must be finite numbers",
-                        line.no
-                    ),
+                    Some(offset),
+                    format!("line {no}: time `{name}` is {t}; times must be finite numbers"),
                 ));
             }
             if let Some((prev, prev_line)) = self.prev
                 && t <= prev
             {
                 return Err(fail(
-                    Some(line.offset),
+                    Some(offset),
                     format!(
-                        "line {}: time `{name}` = {t} s is not after {prev} s on line \
+                        "line {no}: time `{name}` = {t} s is not after {prev} s on line \
                          {prev_line}; times must strictly increase (sort the rows or choose \
-                         another time column)",
-                        line.no
+                         another time column)"
                     ),
                 ));
             }
-            self.prev = Some((t, line.no));
+            self.prev = Some((t, no));
             self.row[tc.index] = t;
         }
         for (i, &v) in self.row.iter().enumerate() {
             if !v.is_finite() && self.non_finite[i].is_none() {
-                self.non_finite[i] = Some(line.no);
+                self.non_finite[i] = Some(no);
             }
             self.columns[i].push(v);
         }
         Ok(())
     }
+}
+
+/// [`split::strip_trailing_sep`] on bytes: one trailing `sep` (and blanks after it) removed.
+fn strip_trailing_sep_bytes(line: &[u8], sep: u8) -> &[u8] {
+    let mut t = line;
+    while let Some((b' ', rest)) = t.split_last() {
+        t = rest;
+    }
+    t.strip_suffix(&[sep]).unwrap_or(line)
 }
 
 /// Scale from the time column's unit to seconds.
@@ -529,11 +602,13 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         ));
     }
 
-    while let Some(line) = lines.next_line()? {
-        if is_skipped(line.text) {
+    while let Some(raw) = lines.next_raw()? {
+        if is_skipped_bytes(raw.bytes) {
+            // A comment must be text too.
+            raw.text()?;
             continue;
         }
-        table.push_line(&line)?;
+        table.push_raw(&raw)?;
     }
 
     let rows = table.rows();

@@ -468,3 +468,112 @@ fn truncated_inputs_never_panic() {
         let _ = CsvDecoder.sniff(&text[..n]);
     }
 }
+
+#[test]
+fn a_long_line_with_its_newline_past_the_limit_is_refused() {
+    let mut bytes = b"t,u\n0,".to_vec();
+    bytes.extend(std::iter::repeat_n(b'1', MAX_LINE_BYTES + 10));
+    bytes.extend(b"\n1,2\n");
+    let (msg, offset) = error(&bytes, &DecodeOptions::default());
+    assert!(msg.contains("line 2 is longer than"), "{msg}");
+    assert_eq!(offset, Some(4));
+}
+
+/// Every value as `f64` bits, per channel, and the time vector.
+fn bits(log: &FlightLog) -> Vec<Vec<u64>> {
+    let mut out = vec![log.channels[0].time.iter().map(|t| t.to_bits()).collect()];
+    out.extend(
+        log.channels
+            .iter()
+            .map(|c| c.values.iter().map(|v| v.to_bits()).collect()),
+    );
+    out
+}
+
+#[test]
+fn rows_the_fast_path_reads_equal_the_same_rows_read_by_the_general_path() {
+    // Quoting every cell sends every row through the general (quoted) path; the plain file
+    // takes the fast path. Cells cover blanks, signs, exponents, inf/nan, long mantissas,
+    // and rows the fast path must hand over (a quote, a trailing blank before the newline).
+    let cells = [
+        ["0", " 1.5 ", "-2e-3"],
+        ["0.004", "+.5", "1E+300"],
+        ["0.008", "inf", "-NaN"],
+        [
+            "1.25e-2",
+            "0.30000000000000004",
+            "123456789012345678901234567890",
+        ],
+        ["0.016 ", "\t-0", "4.9e-324"],
+    ];
+    for sep in [",", ";", "\t"] {
+        let mut plain = format!("t{sep}u{sep}y\n");
+        let mut quoted = plain.clone();
+        for (k, row) in cells.iter().enumerate() {
+            let row: Vec<&str> = if sep == "\t" {
+                row.iter().map(|c| c.trim_matches('\t')).collect()
+            } else {
+                row.to_vec()
+            };
+            plain.push_str(&row.join(sep));
+            quoted.push_str(
+                &row.iter()
+                    .map(|c| format!("\"{c}\""))
+                    .collect::<Vec<_>>()
+                    .join(sep),
+            );
+            let end = if k % 2 == 0 { "\n" } else { "\r\n" };
+            plain.push_str(end);
+            quoted.push_str(end);
+        }
+        let fast = decode(&plain);
+        let general = decode(&quoted);
+        assert_eq!(fast.channels.len(), 2, "{sep:?}");
+        assert_eq!(fast.channels[0].len(), cells.len(), "{sep:?}");
+        assert_eq!(bits(&fast), bits(&general), "separator {sep:?}");
+        assert_eq!(fast.channels[1].values[0], -2e-3);
+    }
+    // Whitespace files (no quotes there): blanks and tabs in runs, leading and trailing.
+    let ws = decode("  1\t 2.5   -3\n2 \t4 5e1  \n");
+    assert_eq!(ws.channels.len(), 3);
+    assert_eq!(ws.channels[1].values, vec![2.5, 4.0]);
+    assert_eq!(ws.channels[2].values, vec![-3.0, 50.0]);
+}
+
+#[test]
+fn rows_the_fast_path_hands_over_still_get_the_general_errors() {
+    for (text, want) in [
+        (
+            "t,u\n0,1\n1,1.5e\n",
+            "line 3, column `u`: `1.5e` is not a number",
+        ),
+        ("t,u\n0,1\n1,\n", "line 3, column `u`: the cell is empty"),
+        (
+            "t,u\n0,1\n1,2,3\n",
+            "line 3 has 3 fields but the table has 2 columns",
+        ),
+        (
+            "t,u\n0,1\n1 2,3\n",
+            "line 3, column `t`: `1 2` is not a number",
+        ),
+        (
+            "t,u\n0,1\n0,3\n",
+            "line 3: time `t` = 0 s is not after 0 s on line 2",
+        ),
+        ("1 2\n2 3x\n", "line 2, column `c2`: `3x` is not a number"),
+        (
+            "1 2\n2-3\n",
+            "line 2 has 1 fields but the table has 2 columns",
+        ),
+    ] {
+        let msg = err(text);
+        assert!(msg.contains(want), "{text:?}: {msg}");
+    }
+    let mut latin1 = b"t,u\n0,1\n1,2\xe9\n".to_vec();
+    let (msg, offset) = error(&latin1, &DecodeOptions::default());
+    assert!(msg.contains("line 3 is not UTF-8"), "{msg}");
+    assert_eq!(offset, Some(8));
+    latin1 = b"t,u\n0,1\n# caf\xe9\n1,2\n".to_vec();
+    let (msg, _) = error(&latin1, &DecodeOptions::default());
+    assert!(msg.contains("line 3 is not UTF-8"), "{msg}");
+}
