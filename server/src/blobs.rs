@@ -4,14 +4,30 @@
 //! A blob lives at `sha256/<lowercase hex digest>`. [`BlobStore::put_stream`] writes the
 //! incoming chunks to a staging object while hashing and counting them, and only when the
 //! count and the digest match what the client declared does the store rename the staging
-//! object to its final name (`object_store`'s multipart upload does the rename on
-//! `complete`). A crash at any moment therefore leaves either nothing or a whole, verified
-//! file under the final name; staging files a crash leaves behind are hidden from listings
-//! and swept when the store is next opened.
+//! object to its final name. A crash at any moment therefore leaves either nothing or a
+//! whole, verified file under the final name; staging files a crash leaves behind are hidden
+//! from listings and swept when the store is next opened.
+//!
+//! Writing: reads, lookups and deletes go through `object_store` whatever the store. Writes
+//! to a local directory do not: `object_store`'s local multipart upload hands every part to
+//! its own `spawn_blocking` call and seeks before each write, and the hashing then ran on the
+//! async runtime's threads, between network reads. A local upload instead runs on one
+//! blocking thread fed by a bounded channel ([`CHUNKS_IN_FLIGHT`] chunks): it hashes each
+//! chunk and appends it to the staging file `sha256/<hex>#<random>` (the name
+//! `object_store` itself uses for staging, so listings skip it and the sweep finds it) with
+//! plain `std::fs` writes, while the runtime receives the next chunks. Other stores keep
+//! `object_store`'s multipart upload, whose `complete` does the rename.
+//!
+//! Durability: the staging file is flushed to disk once, at the end (`fsync`), before it is
+//! renamed, and the directory is flushed after the rename; nothing is synced per chunk. A
+//! killed process (SIGKILL) loses nothing the kernel has: page-cache writes survive it, so
+//! the end-of-upload sync is there for power cuts, where it makes a blob that has its final
+//! name (and so may have a database row) whole on disk, not a renamed empty file.
 //!
 //! This module knows bytes and digests only; what a blob means (a log of a fleet) is in the
 //! database and in `app::logs`.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, SystemTime};
@@ -31,6 +47,9 @@ const PART_BYTES: usize = 8 << 20;
 
 /// Parts being written while the next one fills.
 const PARTS_IN_FLIGHT: usize = 2;
+
+/// Chunks queued for the local writer thread while it hashes and writes the one before.
+const CHUNKS_IN_FLIGHT: usize = 8;
 
 /// Staging files older than this are left over from a crash and removed on open.
 const STALE_STAGING: Duration = Duration::from_secs(3600);
@@ -138,12 +157,7 @@ impl BlobStore {
     /// than declared arrive, `metadata.sha256` when the digest differs, `chunk` when the
     /// stream itself fails. On any error nothing is left behind: the staging object is
     /// removed and the final name never appears.
-    pub async fn put_stream<S>(
-        &self,
-        sha256: &str,
-        size: u64,
-        mut chunks: S,
-    ) -> ApiResult<PutOutcome>
+    pub async fn put_stream<S>(&self, sha256: &str, size: u64, chunks: S) -> ApiResult<PutOutcome>
     where
         S: Stream<Item = ApiResult<Bytes>> + Send + Unpin,
     {
@@ -153,6 +167,26 @@ impl BlobStore {
                 "the declared SHA-256 must be 64 lowercase hex digits",
             ));
         }
+        match &self.local_root {
+            Some(root) => {
+                let exists = self.exists(sha256).await?;
+                put_local(root, sha256, size, chunks, exists).await
+            }
+            None => self.put_object_store(sha256, size, chunks).await,
+        }
+    }
+
+    /// [`BlobStore::put_stream`] through `object_store`'s multipart upload (stores that are
+    /// not a local directory).
+    async fn put_object_store<S>(
+        &self,
+        sha256: &str,
+        size: u64,
+        mut chunks: S,
+    ) -> ApiResult<PutOutcome>
+    where
+        S: Stream<Item = ApiResult<Bytes>> + Send + Unpin,
+    {
         let key = blob_key(sha256);
         let mut writer = if self.exists(sha256).await? {
             None
@@ -170,17 +204,7 @@ impl BlobStore {
         let result: ApiResult<()> = async {
             while let Some(chunk) = chunks.next().await {
                 let chunk = chunk.map_err(|e| interrupted(e, received))?;
-                let len = chunk.len() as u64;
-                if received.saturating_add(len) > size {
-                    return Err(ApiError::invalid(
-                        "metadata.size",
-                        format!(
-                            "more bytes arrived than the declared size of {size}; declare the \
-                             file's exact size"
-                        ),
-                    ));
-                }
-                received += len;
+                received = check_more(received, chunk.len(), size)?;
                 hasher.update(&chunk);
                 if let Some(w) = writer.as_mut() {
                     w.wait_for_capacity(PARTS_IN_FLIGHT)
@@ -189,26 +213,8 @@ impl BlobStore {
                     w.put(chunk);
                 }
             }
-            if received != size {
-                return Err(ApiError::invalid(
-                    "metadata.size",
-                    format!(
-                        "the upload ended after {received} bytes but {size} were declared; send \
-                         the whole file or declare its exact size"
-                    ),
-                ));
-            }
-            let digest = hex::encode(hasher.finalize_reset());
-            if digest != sha256 {
-                return Err(ApiError::invalid(
-                    "metadata.sha256",
-                    format!(
-                        "the bytes received hash to {digest}, not the declared {sha256}; the \
-                         file changed or was corrupted on the way: upload it again"
-                    ),
-                ));
-            }
-            Ok(())
+            check_complete(received, size)?;
+            check_digest(&hex::encode(hasher.finalize_reset()), sha256)
         }
         .await;
         match (result, writer) {
@@ -230,6 +236,152 @@ impl BlobStore {
             bytes: received,
             written,
         })
+    }
+}
+
+/// The count after a chunk of `len` bytes; `metadata.size` when it passes the declared `size`.
+fn check_more(received: u64, len: usize, size: u64) -> ApiResult<u64> {
+    let total = received.saturating_add(len as u64);
+    if total > size {
+        return Err(ApiError::invalid(
+            "metadata.size",
+            format!(
+                "more bytes arrived than the declared size of {size}; declare the file's exact \
+                 size"
+            ),
+        ));
+    }
+    Ok(total)
+}
+
+/// `metadata.size` when the stream ended before the declared `size`.
+fn check_complete(received: u64, size: u64) -> ApiResult<()> {
+    if received != size {
+        return Err(ApiError::invalid(
+            "metadata.size",
+            format!(
+                "the upload ended after {received} bytes but {size} were declared; send the \
+                 whole file or declare its exact size"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `metadata.sha256` when the bytes' `digest` is not the declared one.
+fn check_digest(digest: &str, sha256: &str) -> ApiResult<()> {
+    if digest != sha256 {
+        return Err(ApiError::invalid(
+            "metadata.sha256",
+            format!(
+                "the bytes received hash to {digest}, not the declared {sha256}; the file \
+                 changed or was corrupted on the way: upload it again"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// [`BlobStore::put_stream`] into the local directory `root`: the async side counts the
+/// chunks and hands them to one blocking thread that hashes them and, unless the blob
+/// `exists` already, appends them to a staging file; see the module documentation.
+async fn put_local<S>(
+    root: &Path,
+    sha256: &str,
+    size: u64,
+    mut chunks: S,
+    exists: bool,
+) -> ApiResult<PutOutcome>
+where
+    S: Stream<Item = ApiResult<Bytes>> + Send + Unpin,
+{
+    let dir = root.join("sha256");
+    let final_path = dir.join(sha256);
+    let staging = if exists {
+        None
+    } else {
+        std::fs::create_dir_all(&dir).map_err(|e| storage_error("create the blob directory", e))?;
+        // Digits after the `#`, as `object_store` names its own staging files.
+        Some(dir.join(format!("{sha256}#{}", uuid::Uuid::now_v7().as_u128())))
+    };
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Bytes>(CHUNKS_IN_FLIGHT);
+    let path = staging.clone();
+    // Hashes and writes until the channel closes; then syncs the file and gives the digest.
+    let writer = tokio::task::spawn_blocking(move || -> std::io::Result<String> {
+        let mut file = match &path {
+            Some(p) => Some(
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(p)?,
+            ),
+            None => None,
+        };
+        let mut hasher = Sha256::new();
+        while let Some(chunk) = rx.blocking_recv() {
+            hasher.update(&chunk);
+            if let Some(f) = file.as_mut() {
+                f.write_all(&chunk)?;
+            }
+        }
+        if let Some(f) = file {
+            f.sync_all()?;
+        }
+        Ok(hex::encode(hasher.finalize()))
+    });
+
+    let mut received: u64 = 0;
+    let fed: ApiResult<()> = async {
+        while let Some(chunk) = chunks.next().await {
+            let chunk = chunk.map_err(|e| interrupted(e, received))?;
+            received = check_more(received, chunk.len(), size)?;
+            if tx.send(chunk).await.is_err() {
+                // The writer stopped on an I/O error; it says which below.
+                break;
+            }
+        }
+        Ok(())
+    }
+    .await;
+    drop(tx);
+    let written = writer
+        .await
+        .map_err(|e| storage_error("write a blob", e))
+        .and_then(|r| r.map_err(|e| storage_error("write a blob", e)));
+    let result = fed.and(written).and_then(|digest| {
+        check_complete(received, size)?;
+        check_digest(&digest, sha256)
+    });
+    let Some(staging) = staging else {
+        return result.map(|()| PutOutcome {
+            bytes: received,
+            written: false,
+        });
+    };
+    let verified = result.is_ok();
+    let finished = tokio::task::spawn_blocking(move || -> std::io::Result<()> {
+        if verified {
+            std::fs::rename(&staging, &final_path)?;
+            // The new name is durable once its directory is.
+            std::fs::File::open(&dir)?.sync_all()
+        } else {
+            std::fs::remove_file(&staging)
+        }
+    })
+    .await
+    .map_err(|e| std::io::Error::other(e.to_string()))
+    .and_then(|r| r);
+    match (result, finished) {
+        (Ok(()), Ok(())) => Ok(PutOutcome {
+            bytes: received,
+            written: true,
+        }),
+        (Ok(()), Err(e)) => Err(storage_error("finish writing a blob", e)),
+        (Err(e), Ok(())) => Err(e),
+        (Err(e), Err(remove)) => {
+            tracing::warn!(error = %remove, "blob store: cannot remove a staging file");
+            Err(e)
+        }
     }
 }
 

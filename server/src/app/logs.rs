@@ -3,19 +3,32 @@
 //!
 //! An upload is stored in three steps, each safe to interrupt: the bytes go to the blob store
 //! (verified against the declared size and SHA-256 before they get their final name), a
-//! `blobs` row records the whole file, then the log is decoded on the CPU pool and its
-//! `logs` row written. A file no decoder reads is refused and its blob removed unless another
-//! log uses the same bytes. Bytes are stored once however many fleets upload them; each fleet
-//! sees only its own `logs` rows, and another fleet's log id is simply not found.
+//! `blobs` row records the whole file, then the decoded log's `logs` row is written. A file
+//! no decoder reads is refused and its blob removed unless another log uses the same bytes.
+//! Bytes are stored once however many fleets upload them; each fleet sees only its own `logs`
+//! rows, and another fleet's log id is simply not found.
+//!
+//! Decoding overlaps the stream: while the blob store hashes and writes the chunks, the same
+//! chunks (reference-counted, not copied) go through a bounded channel to a decoder on a
+//! blocking thread of its own, so an upload costs about the longer of receiving and decoding
+//! instead of their sum. The decoder's verdict is used only after the store has verified the
+//! size and digest, so the call still answers once the bytes are stored, verified and
+//! decoded, and a bad file still gets the decoder's error naming format and offset. The
+//! decoder waits on the network, so it runs on the blocking pool rather than the CPU pool
+//! (a slow client would otherwise hold a pool thread that fits need); at most as many such
+//! decodes run as the machine has cores, and an upload beyond that decodes the stored file
+//! on the CPU pool afterwards, as before.
 
 #[path = "logcache.rs"]
 mod logcache;
 
+use std::io::Read;
 use std::panic::AssertUnwindSafe;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, LazyLock};
 
-use bytes::Bytes;
-use futures::Stream;
+use bytes::{Buf, Bytes};
+use futures::{Stream, StreamExt};
 use time::OffsetDateTime;
 use time::format_description::well_known::Rfc3339;
 
@@ -256,6 +269,166 @@ pub fn decimate(time: &[f64], values: &[f64], max_points: usize) -> (Vec<f64>, V
 /// What a decoder said of a blob: its log, or why it is not one.
 type Decoded = Result<FlightLog, sysid_core::Error>;
 
+/// Chunks queued for a streaming decode; when the decoder lags, the upload waits for it.
+const DECODE_CHUNKS_IN_FLIGHT: usize = 4;
+
+/// Streaming decodes allowed at once: one per core (see the module documentation).
+static STREAM_DECODES: LazyLock<Arc<tokio::sync::Semaphore>> =
+    LazyLock::new(|| Arc::new(tokio::sync::Semaphore::new(stream_slots())));
+
+/// How many streaming decodes may run at once: the number of cores.
+fn stream_slots() -> usize {
+    std::thread::available_parallelism().map_or(2, std::num::NonZeroUsize::get)
+}
+
+/// A decode of an upload's bytes running while they arrive (see the module documentation).
+struct StreamDecode {
+    /// Set when the upload failed, so the decoder stops at its next read.
+    aborted: Arc<AtomicBool>,
+    task: tokio::task::JoinHandle<std::thread::Result<Decoded>>,
+}
+
+impl StreamDecode {
+    /// Starts decoding the chunks `chunks` yields (as `format`, or detected) when a streaming
+    /// slot is free; returns the stream to hand to the blob store, which passes every chunk
+    /// on to the decoder as it goes by. `None` (and `chunks` back) when every slot is busy.
+    fn start<'a, S>(
+        chunks: S,
+        format: Option<String>,
+    ) -> (
+        futures::stream::BoxStream<'a, ApiResult<Bytes>>,
+        Option<StreamDecode>,
+    )
+    where
+        S: Stream<Item = ApiResult<Bytes>> + Send + Unpin + 'a,
+    {
+        let Ok(permit) = Arc::clone(&STREAM_DECODES).try_acquire_owned() else {
+            return (chunks.boxed(), None);
+        };
+        let (tx, rx) = tokio::sync::mpsc::channel::<Bytes>(DECODE_CHUNKS_IN_FLIGHT);
+        let aborted = Arc::new(AtomicBool::new(false));
+        let mut reader = ChunkReader {
+            rx,
+            current: Bytes::new(),
+            aborted: Arc::clone(&aborted),
+        };
+        let task = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            std::panic::catch_unwind(AssertUnwindSafe(|| {
+                decode_reader(&mut reader, format.as_deref())
+            }))
+        });
+        let stop = Arc::clone(&aborted);
+        let tee = chunks
+            .then(move |item| {
+                let tx = tx.clone();
+                let stop = Arc::clone(&stop);
+                async move {
+                    match &item {
+                        // A decoder that stopped early (it refused the bytes) just drops its
+                        // end; the upload goes on so size and digest are still checked.
+                        Ok(chunk) => {
+                            let _ = tx.send(chunk.clone()).await;
+                        }
+                        Err(_) => stop.store(true, Ordering::Relaxed),
+                    }
+                    item
+                }
+            })
+            .boxed();
+        (tee, Some(StreamDecode { aborted, task }))
+    }
+
+    /// Stops the decoder (the upload failed; its verdict is not wanted).
+    fn abort(self) {
+        self.aborted.store(true, Ordering::Relaxed);
+    }
+
+    /// The decoder's verdict on the whole upload; call once the stream has ended.
+    async fn finish(self) -> ApiResult<Decoded> {
+        match self.task.await {
+            Ok(Ok(decoded)) => Ok(decoded),
+            Ok(Err(_)) => Err(ApiError::internal(
+                "a decoder panicked on an upload; this is a bug, please report it",
+            )),
+            Err(_) => Err(ApiError::new(
+                Code::Unavailable,
+                "the server stopped before decoding finished; try again",
+            )),
+        }
+    }
+}
+
+/// The upload's bytes as a `Read` for a decoder on a blocking thread: end of file when the
+/// stream ends, an error when the upload was aborted.
+struct ChunkReader {
+    rx: tokio::sync::mpsc::Receiver<Bytes>,
+    current: Bytes,
+    aborted: Arc<AtomicBool>,
+}
+
+impl Read for ChunkReader {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        while self.current.is_empty() {
+            if self.aborted.load(Ordering::Relaxed) {
+                return Err(std::io::Error::other("the upload was aborted"));
+            }
+            match self.rx.blocking_recv() {
+                Some(chunk) => self.current = chunk,
+                None if self.aborted.load(Ordering::Relaxed) => {
+                    return Err(std::io::Error::other("the upload was aborted"));
+                }
+                None => return Ok(0),
+            }
+        }
+        let n = buf.len().min(self.current.len());
+        buf[..n].copy_from_slice(&self.current[..n]);
+        self.current.advance(n);
+        Ok(n)
+    }
+}
+
+/// Decodes `reader` as `format`, or as the first decoder whose `sniff` accepts its first
+/// [`sysid_plugins::SNIFF_BYTES`], with the registry's messages (`sysid_plugins::decode_file`
+/// on a stream).
+fn decode_reader(reader: &mut dyn Read, format: Option<&str>) -> Decoded {
+    let mut head = Vec::with_capacity(sysid_plugins::SNIFF_BYTES);
+    reader
+        .take(sysid_plugins::SNIFF_BYTES as u64)
+        .read_to_end(&mut head)?;
+    let decoders = sysid_plugins::decoders();
+    let known = || {
+        decoders
+            .iter()
+            .map(|d| d.id())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let decoder = match format {
+        // The id was checked against the registry with the metadata.
+        Some(id) => decoders
+            .iter()
+            .find(|d| d.id() == id)
+            .map(|d| d.as_ref())
+            .ok_or_else(|| {
+                sysid_core::Error::Internal(format!("unknown format `{id}`; known: {}", known()))
+            })?,
+        None => sysid_core::log::detect(&decoders, &head).ok_or_else(|| {
+            sysid_core::Error::decode(
+                "log",
+                Some(0),
+                format!(
+                    "the file is in no format sysid reads (tried {}); check the file or name \
+                     one with --format",
+                    known()
+                ),
+            )
+        })?,
+    };
+    let mut whole = Read::chain(std::io::Cursor::new(head), reader);
+    decoder.decode(&mut whole, &DecodeOptions::default())
+}
+
 impl App {
     /// Stores an uploaded log: `meta` first, then the byte chunks in order. Needs a write
     /// token. The same bytes uploaded again by the same fleet return the existing log with
@@ -279,11 +452,27 @@ impl App {
         let lock = logcache::blob_lock(&dir, &up.sha256);
         let _held = lock.lock().await;
 
-        let stored = self
+        let started = std::time::Instant::now();
+        // Bytes this fleet already has are only verified, not decoded again.
+        let known = self.log_id_of(p.fleet_id, &up.sha256).await?;
+        let (chunks, early) = match known {
+            None => StreamDecode::start(chunks, up.format.clone()),
+            Some(_) => (chunks.boxed(), None),
+        };
+        let stored = match self
             .inner
             .blobs
             .put_stream(&up.sha256, up.size, chunks)
-            .await?;
+            .await
+        {
+            Ok(stored) => stored,
+            Err(e) => {
+                if let Some(d) = early {
+                    d.abort();
+                }
+                return Err(e);
+            }
+        };
         sqlx::query(
             "INSERT INTO blobs (sha256, bytes, created_at) VALUES (?, ?, ?) \
              ON CONFLICT (sha256) DO NOTHING",
@@ -295,6 +484,10 @@ impl App {
         .await?;
 
         if let Some(id) = self.log_id_of(p.fleet_id, &up.sha256).await? {
+            // Stored by a concurrent upload of this fleet meanwhile.
+            if let Some(d) = early {
+                d.abort();
+            }
             return Ok(pb::UploadLogResponse {
                 log_id: id,
                 sha256: up.sha256,
@@ -303,7 +496,13 @@ impl App {
             });
         }
 
-        let log = match self.decode_blob(&up.sha256, up.format.clone()).await {
+        let stored_after = started.elapsed();
+        let early_used = early.is_some();
+        let decoded = match early {
+            Some(d) => d.finish().await,
+            None => self.decode_blob(&up.sha256, up.format.clone()).await,
+        };
+        let log = match decoded {
             Ok(Ok(log)) => log,
             Ok(Err(e)) => {
                 self.release_blob(&up.sha256).await?;
@@ -365,7 +564,13 @@ impl App {
                 });
             }
         }
-        tracing::info!(log_id = %id, fleet = %p.fleet, sha256 = %up.sha256, bytes = stored.bytes, %format, "log stored");
+        tracing::info!(
+            log_id = %id, fleet = %p.fleet, sha256 = %up.sha256, bytes = stored.bytes, %format,
+            streamed_decode = early_used,
+            stored_ms = stored_after.as_millis() as u64,
+            total_ms = started.elapsed().as_millis() as u64,
+            "log stored"
+        );
         Ok(pb::UploadLogResponse {
             log_id: id,
             sha256: up.sha256,
@@ -1026,6 +1231,63 @@ mod tests {
             .unwrap_err();
         assert_eq!(e.field.as_deref(), Some("chunk"));
         assert!(e.message.contains("nothing was stored"), "{e}");
+        assert_nothing_stored(&f).await;
+    }
+
+    #[tokio::test]
+    async fn with_every_streaming_slot_busy_the_stored_file_is_decoded_the_same() {
+        let f = fixture().await;
+        let bytes = csv(5000, |k| (k as f64 * 0.1).sin());
+        let streamed = upload(&f, &f.writer, "a1", &bytes).await.unwrap();
+        let mut other = bytes.clone();
+        other.extend_from_slice(b"5000,0.5\n");
+        // Other tests may hold slots meanwhile: this waits for all of them.
+        let held = Arc::clone(&STREAM_DECODES)
+            .acquire_many_owned(stream_slots() as u32)
+            .await
+            .unwrap();
+        assert_eq!(STREAM_DECODES.available_permits(), 0);
+        let after = upload(&f, &f.writer, "a1", &other).await.unwrap();
+        drop(held);
+        let a = f
+            .app
+            .load_log(f.writer.fleet_id, &streamed.log_id)
+            .await
+            .unwrap();
+        let b = f
+            .app
+            .load_log(f.writer.fleet_id, &after.log_id)
+            .await
+            .unwrap();
+        assert_eq!(a.channels[0].values[..], b.channels[0].values[..5000]);
+        assert_eq!(b.channels[0].len(), 5001);
+    }
+
+    #[tokio::test]
+    async fn a_truncated_file_gets_the_decoders_error_with_its_offset() {
+        let f = fixture().await;
+        let mut bytes = csv(1000, |k| k as f64);
+        // Cut in the middle of a row's last cell: `999,9` then a row with one field.
+        bytes.extend_from_slice(b"1000");
+        let e = upload(&f, &f.writer, "a1", &bytes).await.unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("chunk"), "{e}");
+        assert!(e.message.contains("csv"), "{e}");
+        assert!(e.message.contains("line 1002 has 1 fields"), "{e}");
+        let offset = (bytes.len() - 4).to_string();
+        assert!(e.message.contains(&offset), "no offset {offset} in: {e}");
+        assert_nothing_stored(&f).await;
+    }
+
+    #[tokio::test]
+    async fn a_file_no_decoder_reads_with_a_wrong_digest_is_refused_for_the_digest() {
+        // The streaming decoder refuses the bytes long before the stream ends; the answer
+        // still waits for the size and digest checks, which come first.
+        let f = fixture().await;
+        let junk = vec![0u8; 3 << 20];
+        let mut m = meta("a1", &junk);
+        m.sha256 = sha(b"something else");
+        let r = f.app.upload_log(&f.writer, m, stream(&junk, 1 << 16)).await;
+        assert_eq!(field(r), (Code::InvalidArgument, "metadata.sha256".into()));
         assert_nothing_stored(&f).await;
     }
 
