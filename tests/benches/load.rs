@@ -9,7 +9,9 @@
 //!
 //! Run: `cargo bench -p sysid-tests --bench load` (release). Options after `--`:
 //! `--seconds N` (default 30), `--clients N` (default 64), `--jobs N` (default 1000),
-//! `--upload-mib N` (default 64), `--server URL --token T` to load an already running server
+//! `--upload-mib N` (default 64), `--upload-file PATH` (also upload this file, e.g. a real
+//! ULog or DataFlash log, and report its figure next to the CSV one), `--only upload` (run only
+//! the upload section), `--server URL --token T` to load an already running server
 //! instead of the in-process one (which runs on its own runtime, on its own threads, as a
 //! separate server process would).
 
@@ -28,6 +30,8 @@ struct Options {
     clients: usize,
     jobs: usize,
     upload_mib: usize,
+    upload_file: Option<std::path::PathBuf>,
+    only_upload: bool,
     server: Option<(String, String)>,
 }
 
@@ -37,6 +41,8 @@ fn options() -> Options {
         clients: 64,
         jobs: 1000,
         upload_mib: 64,
+        upload_file: None,
+        only_upload: false,
         server: None,
     };
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -50,6 +56,11 @@ fn options() -> Options {
             "--clients" => o.clients = value.parse().expect("--clients N"),
             "--jobs" => o.jobs = value.parse().expect("--jobs N"),
             "--upload-mib" => o.upload_mib = value.parse().expect("--upload-mib N"),
+            "--upload-file" => o.upload_file = Some(value.into()),
+            "--only" => {
+                assert_eq!(value, "upload", "--only takes `upload`");
+                o.only_upload = true;
+            }
             "--server" => url = Some(value),
             "--token" => token = Some(value),
             // cargo bench passes --bench; ignore anything else.
@@ -181,6 +192,11 @@ fn main() {
     rt.block_on(async move {
         let client = Client::connect(&url, &token).await.unwrap();
         println!("server {url}; load average at start: {}", loadavg());
+        if o.only_upload {
+            upload_section(&client, &o).await;
+            println!("load average at end: {}", loadavg());
+            return;
+        }
 
         // A model to read.
         let small = upload_bytes(&client, csv_bytes(2000, 1), "small.csv").await;
@@ -239,21 +255,8 @@ fn main() {
             ms(all.last().copied().unwrap_or_default()),
         );
 
-        // 2. Upload throughput: one big CSV log over loopback.
-        let rows = o.upload_mib * (1 << 20) / 27;
-        let big = csv_bytes(rows, 2);
-        let size = big.len();
-        let t = Instant::now();
-        let up = upload_bytes(&client, big, "big.csv").await;
-        let secs = t.elapsed().as_secs_f64();
-        assert!(!up.already_stored);
-        println!(
-            "upload: {:.1} MB in {:.3} s = {:.0} MB/s end to end (hash check, store, decode of {} rows included; goal >= 200 MB/s)",
-            size as f64 / 1e6,
-            secs,
-            size as f64 / 1e6 / secs,
-            rows
-        );
+        // 2. Upload throughput.
+        upload_section(&client, &o).await;
 
         // 3. N small ARX jobs through the queue.
         let t = Instant::now();
@@ -279,6 +282,71 @@ fn main() {
         );
         println!("load average at end: {}", loadavg());
     });
+}
+
+/// Uploads one CSV log of `--upload-mib` MiB (then the `--upload-file`, if any) and prints
+/// the throughput of each, end to end: the call answers once the bytes are stored, verified
+/// and decoded.
+async fn upload_section(client: &Client, o: &Options) {
+    let big = csv_of_size(o.upload_mib << 20, 2);
+    let size = big.len();
+    let t = Instant::now();
+    let up = upload_bytes(client, big, "big.csv").await;
+    let secs = t.elapsed().as_secs_f64();
+    assert!(!up.already_stored);
+    let rows = client
+        .list_channels(pb::ListChannelsRequest {
+            log_id: up.log_id.clone(),
+        })
+        .await
+        .unwrap()
+        .channels
+        .first()
+        .map_or(0, |c| c.samples);
+    println!(
+        "upload: {:.1} MB CSV in {:.3} s = {:.0} MB/s end to end (hash check, store, decode of {rows} rows included; goal >= 200 MB/s)",
+        size as f64 / 1e6,
+        secs,
+        size as f64 / 1e6 / secs,
+    );
+    if let Some(path) = &o.upload_file {
+        let bytes = std::fs::read(path).unwrap();
+        let size = bytes.len();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let t = Instant::now();
+        let up = upload_bytes(client, bytes, &name).await;
+        let secs = t.elapsed().as_secs_f64();
+        let log = client
+            .get_log(pb::GetLogRequest {
+                log_id: up.log_id.clone(),
+            })
+            .await
+            .unwrap();
+        println!(
+            "upload: {:.1} MB {} ({name}) in {:.3} s = {:.0} MB/s end to end{}",
+            size as f64 / 1e6,
+            log.format,
+            secs,
+            size as f64 / 1e6 / secs,
+            if up.already_stored {
+                " (already stored: not written again)"
+            } else {
+                ""
+            },
+        );
+    }
+}
+
+/// A CSV log of about `bytes` bytes (whole rows).
+fn csv_of_size(bytes: usize, seed: u64) -> Vec<u8> {
+    // Rows average about 20.6 bytes; aim a little high, then cut at a row boundary.
+    let mut text = csv_bytes(bytes / 20 + 16, seed);
+    if text.len() > bytes
+        && let Some(end) = text[..bytes].iter().rposition(|&b| b == b'\n')
+    {
+        text.truncate(end + 1);
+    }
+    text
 }
 
 async fn wait(client: &Client, job_id: &str) {
