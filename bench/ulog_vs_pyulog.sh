@@ -5,13 +5,16 @@
 #     from memory N times per iteration (N x size >= 100 MB: concatenated ULog files are not a
 #     valid log, so the same bytes are decoded N times), median of 10 iterations, wall clock;
 #     plus the output floor (allocating and writing the f64 vectors a decode of sample.ulg
-#     returns, nothing decoded). Run twice: with glibc's default malloc settings (freed logs go
-#     back to the kernel, so every decode pays fresh page faults for its output) and with
-#     GLIBC_TUNABLES that keep freed memory in the process ("kept").
+#     returns, nothing decoded). Run twice, the second time with GLIBC_TUNABLES that keep freed
+#     memory in glibc's malloc ("glibc tun."): the bench and the example use mimalloc (no_thp),
+#     the global allocator of `sysid` and `sysid-server`, so glibc's malloc is not used for the
+#     decoded data and the second run measures the same thing again (run-to-run noise). Up to
+#     commit c40661c both ran on glibc's malloc, where keeping freed memory ("kept") saved the
+#     page faults of every decode's fresh output.
 #  2. ROUNDS (default 5) interleaved rounds, each timing on every log: the `ulog_decode` example
 #     streaming the file from disk as `sysid` does, N times (>= 100 MB; wall clock: median per
-#     decode, CPU time: mean), with default and kept memory; and pyulog.ULog(path) in one Python
-#     process, best of 3. Both wall clock and CPU time (/proc/self/schedstat; Python's
+#     decode, CPU time: mean), as is and with the same GLIBC_TUNABLES; and pyulog.ULog(path) in
+#     one Python process, best of 3. Both wall clock and CPU time (/proc/self/schedstat; Python's
 #     process_time), because the machine may be shared: CPU time leaves out the waits for a core.
 #     Ratios are per round, then the median over the rounds.
 #  3. One real 100 MB ULog: sample.ulg with its data section repeated 25 times (subscriptions kept,
@@ -157,7 +160,7 @@ def ratio(name, k, malloc):
 if crit:
   print(f"\n1. criterion, from memory, >= 100 MB per iteration, median of 10 (wall clock, MB/s of input);")
   print(f"   ratio to pyulog's median wall-clock rate of section 2")
-  print(f"{'log':46} {'default':>8} {'kept':>8} {'pyulog':>7} {'ratio':>6} {'kept':>6}")
+  print(f"{'log':46} {'sysid':>8} {'gl.tun.':>8} {'pyulog':>7} {'ratio':>6} {'gl.tun':>6}")
   for n in names + ["(output floor) sample.ulg"]:
     g, key = ("ulog_output_floor", "sample.ulg") if n.startswith("(") else ("ulog_decode", n)
     d, k, p = crit["default", g, key], crit["kept", g, key], rate(key, 0)
@@ -165,7 +168,7 @@ if crit:
 
 print(f"\n2. from disk (ulog_decode example, >= 100 MB per process) and pyulog, {rounds} interleaved rounds:")
 print(f"   MB/s by CPU time (wall clock in brackets), ratio = median over rounds of pyulog time / ours")
-print(f"{'log':46} {'MB':>6} {'sysid':>14} {'sysid kept':>14} {'pyulog':>12} {'ratio':>12} {'ratio kept':>12} {'peak RSS':>9}")
+print(f"{'log':46} {'MB':>6} {'sysid':>14} {'glibc tun.':>14} {'pyulog':>12} {'ratio':>12} {'ratio gl.tun':>12} {'peak RSS':>9}")
 for n in names + [big]:
     has_kept = n != big
     k = f"{rate(n, 1, 'kept'):6.0f} ({rate(n, 0, 'kept'):5.0f})" if has_kept else ""

@@ -12,6 +12,11 @@ use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use sysid_core::{DatasetSpec, DecodeOptions, Detrend, FitContext, Interp, RawParams, Window};
 use sysid_plugins::FitRequest;
 
+// mimalloc (`no_thp`, see Cargo.toml) instead of glibc's malloc: the PX4 logs decode 1.2-1.5x
+// faster (bench/ulog_vs_pyulog.sh), mostly because freed memory is reused, not faulted in anew.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "sysid",

@@ -9,6 +9,11 @@ use clap::{Parser, Subcommand};
 use sysid_server::auth::Role;
 use sysid_server::{App, Config};
 
+// mimalloc (`no_thp`, see Cargo.toml) instead of glibc's malloc: the PX4 logs decode 1.2-1.5x
+// faster (bench/ulog_vs_pyulog.sh), mostly because freed memory is reused, not faulted in anew.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// sysid server: flight-log storage, identification jobs and versioned models over gRPC and
 /// HTTP on one address.
 #[derive(Parser)]

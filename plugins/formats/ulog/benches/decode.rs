@@ -12,15 +12,18 @@
 //! its channels, and the values of each channel) as the decoded log has, nothing decoded. It
 //! bounds the decode throughput from above on this machine.
 //!
-//! With glibc's default settings most of both is the kernel handing out fresh pages: freed
-//! logs go back to the kernel between iterations (7.1 MB of output per sample.ulg). To see a
-//! process whose allocator keeps its memory, run with
-//! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`.
+//! The bench runs with mimalloc (`no_thp`), the global allocator of the `sysid` and
+//! `sysid-server` binaries. With glibc's default malloc most of both was the kernel handing
+//! out fresh pages, freed logs going back to the kernel between iterations (7.1 MB of output
+//! per sample.ulg); mimalloc reuses them.
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use sysid_core::Times;
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Bytes decoded per measured iteration.
 const TARGET: usize = 100_000_000;

@@ -20,6 +20,11 @@ use std::time::Instant;
 
 use sysid_core::{DecodeOptions, Decoder, FlightLog, Result, Times};
 
+// The global allocator of the `sysid` and `sysid-server` binaries (mimalloc, `no_thp`), so the
+// figures are what users get.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some(path) = args.first().filter(|a| !a.starts_with("--")) else {
