@@ -65,48 +65,54 @@
 //! Most of the cost is the output itself. The channels of one topic instance share one time
 //! vector ([`sysid_core::Times`]), so `sample.ulg` (4.05 MB) decodes to 7.1 MB and a 100 MB
 //! log to 178 MB: 1.8 bytes out per byte in (3.3 before the time vector was shared), where
-//! pyulog keeps the raw records (about 1x). With glibc's default malloc settings a log gets
-//! much of that memory fresh from the kernel, and on this machine (a VM: a page fault costs
-//! 1.5-2.5 us, with memory-cgroup accounting) the page faults still cost about as much as the
-//! decoding; the `ulog_output_floor` bench (allocate and write the same vectors, decode
-//! nothing) bounds the throughput from above.
+//! pyulog keeps the raw records (about 1x). With glibc's malloc a log gets much of that memory
+//! fresh from the kernel, and on this machine (a VM: a page fault costs 1.5-2.5 us, with
+//! memory-cgroup accounting) the page faults cost about as much as the decoding. So the `sysid`
+//! and `sysid-server` binaries use mimalloc as their global allocator, which reuses freed memory
+//! (as do the `ulog_decode` example and the criterion bench, so they measure what users run).
+//! It is built with `no_thp`: with transparent huge pages (`madvise` mode here) a 100 MB decode
+//! took 0.11 s or 0.6-0.8 s from run to run (the kernel clearing fresh 2 MiB pages, 88% of the
+//! slow runs), against a steady 0.16-0.17 s with 4 KiB pages and with glibc. The
+//! `ulog_output_floor` bench (allocate and write the same vectors, decode nothing) bounds the
+//! throughput from above.
 //!
-//! `bench/ulog_vs_pyulog.sh` (2026-12-13, commit `d67de95`, 2 shared cores, load average
-//! 1.0-1.6 for the whole run): CPU time per decode streaming the file from disk as `sysid`
-//! does, at least 100 MB per process, median of 5 interleaved rounds, against
-//! `pyulog.ULog(path)` (1.3.0, best of 3 in one process, CPU time). "Kept" runs with glibc
-//! keeping freed memory
-//! (`GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`),
-//! as a long-running process that decodes log after log would with a caching allocator. The
-//! "unshared" column is the same script on commit `f22ef3b` (every channel with its own time
-//! vector; ratio with defaults / kept).
+//! `bench/ulog_vs_pyulog.sh` (2026-12-13, commit `b860215`, 2 shared cores, load average
+//! 1.6-2.6): CPU time per decode streaming the file from disk as `sysid` does, at least 100 MB
+//! per process, median of 5 interleaved rounds, against `pyulog.ULog(path)` (1.3.0, best of 3
+//! in one process, CPU time). The "glibc" column is the same script on commit `d67de95`, before
+//! mimalloc (ratio with glibc's defaults / with
+//! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`,
+//! which keeps freed memory).
 //!
-//! | log | MB | MB/s | kept | pyulog MB/s | ratio | kept | unshared | peak RSS |
-//! |---|---|---|---|---|---|---|---|---|
-//! | sample.ulg | 4.05 | 906 | 1424 | 47.4 | 18.9x | 29.7x | 8.5x / 15.5x | 12.0 MB |
-//! | sample_appended_multiple.ulg | 0.49 | 679 | 545 | 41.1 | 16.6x | 13.3x | 13.7x / 17.1x | 3.6 MB |
-//! | sample_log_small.ulg | 0.92 | 618 | 765 | 41.7 | 14.8x | 18.6x | 15.8x / 15.6x | 4.5 MB |
-//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 674 | 860 | 53.1 | 13.2x | 16.1x | 9.4x / 12.5x | 6.9 MB |
-//! | sample_px4_events.ulg | 1.56 | 676 | 863 | 37.6 | 18.0x | 22.7x | 16.4x / 18.6x | 6.2 MB |
-//! | sample.ulg's data x25 (one log) | 100.47 | 438 | | 48.4 | 8.5x | | 8.1x | 272 MB |
+//! | log | MB | MB/s | pyulog MB/s | ratio | glibc | peak RSS |
+//! |---|---|---|---|---|---|---|
+//! | sample.ulg | 4.05 | 1430 | 51.6 | 28.7x | 18.9x / 29.7x | 14.6 MB |
+//! | sample_appended_multiple.ulg | 0.49 | 910 | 43.7 | 21.0x | 16.6x / 13.3x | 4.6 MB |
+//! | sample_log_small.ulg | 0.92 | 964 | 44.7 | 21.6x | 14.8x / 18.6x | 5.8 MB |
+//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1111 | 54.5 | 20.4x | 13.2x / 16.1x | 9.3 MB |
+//! | sample_px4_events.ulg | 1.56 | 984 | 39.5 | 24.8x | 18.0x / 22.7x | 7.9 MB |
+//! | sample.ulg's data x25 (one log) | 100.47 | 568 | 55.3 | 9.7x | 8.5x | 274 MB |
 //!
-//! Wall-clock ratios in the same run are 1-4 points higher (15.4x-22.4x with defaults,
-//! 14.4x-34.3x kept, 8.2x on the 100 MB log). From memory (criterion, one process decoding at
-//! least 100 MB per iteration, wall clock, against pyulog's wall-clock rate) the ratios were
-//! 37.2x (`sample.ulg`), 20.5x, 22.4x, 19.9x and 25.1x, and the output floor 247x. The small
-//! logs vary by about 20% from run to run (an earlier run of the same code, at load 1.9-2.8,
-//! had `sample_appended_multiple.ulg` at 14.7x / 18.4x).
+//! Wall-clock ratios in the same run are 1-4 points higher (21.8x-32.3x; 9.8x on the 100 MB
+//! log). From memory (criterion, one process decoding at least 100 MB per iteration, wall
+//! clock, against pyulog's wall-clock rate) the ratios were 33.2x (`sample.ulg`), 23.0x, 25.2x,
+//! 22.7x and 26.5x, and the output floor 233x. In a 5-round A/B of the example built with
+//! glibc's malloc and with mimalloc, interleaved on the same machine, mimalloc was 1.23-1.52x
+//! faster on the five logs and 1.07x on the 100 MB log. The small logs vary by about 20% from
+//! run to run (pyulog too: 47.5 MB/s on `sample.ulg` in one run, 51.6 in this one).
 //!
-//! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log). On the
-//! 100 MB log it is 2.7x the file, of which the returned channels are 1.8x (178 MB), against
-//! 3.9x before sharing; pyulog needs 94 MB above its import there.
+//! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log; mimalloc adds
+//! 1-3 MB on the small logs). On the 100 MB log it is 2.7x the file (as with glibc), of which
+//! the returned channels are 1.8x (178 MB); pyulog needs 94 MB above its import there.
 //!
-//! So the goal of issue 3, 25x pyulog, is met on `sample.ulg` with kept memory and from
-//! memory (and on `sample_px4_events.ulg` from memory), not on the other logs nor with
-//! glibc's defaults nor on the 100 MB log in a fresh process. What is left there: in a fresh
-//! process the 100 MB log's 66 k page faults are about 60% of its CPU time (`perf stat`:
-//! 0.09-0.13 of 0.15-0.17 s in the kernel), and on the small logs the fixed costs are spread
-//! thin (parsing definitions, info and parameter maps, allocation: none above 10%).
+//! So the goal of issue 3, 25x pyulog, is met on `sample.ulg` from disk and from memory and on
+//! `sample_px4_events.ulg` and `sample_log_small.ulg` from memory, and missed by up to a fifth
+//! on the other small logs from disk and by 2.5x on the 100 MB log in a fresh process. What is
+//! left there: in a fresh process the 100 MB log's 66 k page faults are about 60% of its CPU
+//! time (`perf stat`: 0.09-0.13 of 0.15-0.17 s in the kernel; huge pages would cut the faults
+//! but are erratic here, above), and on the small logs the fixed costs are spread thin
+//! (`perf` on 400 decodes of `sample_appended_multiple.ulg`: parsing definitions 10%,
+//! parameter and info maps about 10%, reading the file 9%, allocation about 8%).
 //! Converting each topic's records to columns a block at a time during the pass (no raw
 //! records kept, columns grown by doubling) was tried: it removed a quarter of the page
 //! faults on the 100 MB log but was slower on every repeated decode (reallocation copies,
