@@ -8,7 +8,9 @@
 //! (no UTF-8 check, no field list) and gives up on the first byte it does not expect (a
 //! quote, a decimal comma, an empty cell, text, a wrong field count); the row then takes the
 //! general path, which reads it by the rules below and gives the error. A row the fast path
-//! accepts is read exactly as the general path would read it.
+//! accepts is read exactly as the general path would read it. Plain decimals of up to 19
+//! digits (most cells of a log) are read in one pass as `m / 10^k`, the correctly rounded
+//! value `fast-float2` also gives them; other numbers go to `fast-float2`.
 //!
 //! What it is not: no general CSV library (no multi-line quoted fields, no dates, no string
 //! columns), no resampling, no unit conversion other than of the time column.
@@ -351,7 +353,7 @@ impl Table {
             while pos < bytes.len() && blank(bytes[pos]) {
                 pos += 1;
             }
-            let Ok((v, used)) = fast_float2::parse_partial::<f64, _>(&bytes[pos..]) else {
+            let Some((v, used)) = parse_cell(&bytes[pos..]) else {
                 return false;
             };
             pos += used;
@@ -416,6 +418,70 @@ impl Table {
         }
         Ok(())
     }
+}
+
+/// `10^k` for the exponents [`short_decimal`] takes, each exact in `f64`.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The number at the start of `bytes` and the bytes it used, as `fast_float2::parse_partial`
+/// reads it; `None` when there is none.
+#[inline]
+fn parse_cell(bytes: &[u8]) -> Option<(f64, usize)> {
+    short_decimal(bytes).or_else(|| fast_float2::parse_partial::<f64, _>(bytes).ok())
+}
+
+/// The common cell, a plain decimal such as `-12.5` with at most 19 digits, read in one pass:
+/// its digits as an integer `m <= 2^53` and `k <= 22` decimals give `m / 10^k`, one correctly
+/// rounded division of two exact numbers, which is the value `fast_float2` computes on its
+/// own fast path (and, being correctly rounded, the value of every correct parser). `None`
+/// hands the cell to `fast_float2`: no digit, an exponent, more digits, or a larger `m`.
+#[inline]
+fn short_decimal(bytes: &[u8]) -> Option<(f64, usize)> {
+    let (negative, mut i) = match bytes.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
+    };
+    let mut m = 0u64;
+    let int_start = i;
+    while let Some(&b) = bytes.get(i) {
+        let d = b.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        // Wrapping: more than 19 digits are refused below, whatever `m` became.
+        m = m.wrapping_mul(10).wrapping_add(u64::from(d));
+        i += 1;
+    }
+    let mut digits = i - int_start;
+    let mut decimals = 0;
+    if bytes.get(i) == Some(&b'.') {
+        i += 1;
+        let frac_start = i;
+        while let Some(&b) = bytes.get(i) {
+            let d = b.wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            m = m.wrapping_mul(10).wrapping_add(u64::from(d));
+            i += 1;
+        }
+        decimals = i - frac_start;
+        digits += decimals;
+    }
+    if digits == 0
+        || digits > 19
+        || decimals >= POW10.len()
+        || m > 1 << 53
+        || matches!(bytes.get(i), Some(b'e' | b'E'))
+    {
+        return None;
+    }
+    let v = m as f64 / POW10[decimals];
+    Some((if negative { -v } else { v }, i))
 }
 
 /// [`split::strip_trailing_sep`] on bytes: one trailing `sep` (and blanks after it) removed.
@@ -816,4 +882,98 @@ fn find_time_column(
         ));
     }
     Ok(candidates.first().copied())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// `parse_cell` against `fast_float2::parse_partial`: the same bits and the same length.
+    fn same_as_fast_float(text: &str) {
+        let want = fast_float2::parse_partial::<f64, _>(text).ok();
+        let got = parse_cell(text.as_bytes());
+        assert_eq!(
+            got.map(|(v, n)| (v.to_bits(), n)),
+            want.map(|(v, n)| (v.to_bits(), n)),
+            "{text:?}"
+        );
+    }
+
+    #[test]
+    fn short_decimals_read_exactly_as_fast_float_reads_them() {
+        for text in [
+            "0",
+            "-0",
+            "+0",
+            "-0.00",
+            "5.",
+            ".5",
+            "-.5",
+            "+.5",
+            ".",
+            "-",
+            "+",
+            "",
+            "-x",
+            "1.5.3",
+            "12,5",
+            "1e5",
+            "1.5E-3",
+            "2.5e",
+            "7x",
+            "inf",
+            "-nan",
+            "0.1",
+            "0.3",
+            "-1",
+            "1",
+            "9007199254740992",
+            "9007199254740993",
+            "9007199254740992.5",
+            "1234567890123456789",
+            "12345678901234567890",
+            "0.0000000000000000000001",
+            "0.00000000000000000000001",
+            "1.0000000000000000000000",
+            "0000000000000000000001",
+            "00000000000000000001.5",
+            "123456.789012",
+            "-99999.999999",
+            "1 2",
+        ] {
+            same_as_fast_float(text);
+        }
+        // Random decimals of every length up to 19 digits and up to 24 decimals.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut short = 0;
+        for _ in 0..200_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let digits = (state % 20) as usize + 1;
+            let decimals = ((state >> 8) % 25) as usize;
+            let mut s = String::new();
+            if state & (1 << 40) != 0 {
+                s.push('-');
+            }
+            let value = state >> 20;
+            let body = format!(
+                "{:0>width$}",
+                value % 10u64.pow(digits.min(19) as u32),
+                width = digits
+            );
+            let split = body.len().saturating_sub(decimals);
+            s.push_str(&body[..split]);
+            if decimals > 0 {
+                s.push('.');
+                s.push_str(&"0".repeat(decimals.saturating_sub(body.len())));
+                s.push_str(&body[split..]);
+            }
+            same_as_fast_float(&s);
+            short += usize::from(short_decimal(s.as_bytes()).is_some());
+        }
+        // Most of them take the short path, so the comparison above tests it.
+        assert!(short > 150_000, "{short}");
+    }
 }
