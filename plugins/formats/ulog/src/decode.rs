@@ -6,8 +6,7 @@
 //! peaks at the output plus the records of one topic (and the records are never more than
 //! the file).
 
-use std::borrow::Cow;
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Read;
 
 use sysid_core::log::LogMessage;
@@ -155,10 +154,66 @@ impl Issues {
     }
 }
 
+/// Entries of a `BTreeMap` gathered in a buffer and added in bulk.
+///
+/// A log's parameters arrive sorted by name (PX4 writes them in its sorted table order) and
+/// one `insert` each walked the rightmost path of the tree, comparing the new name with about
+/// thirty others: a tenth of a small log's decoding. `BTreeMap::from_iter` sorts stably
+/// (linear on sorted input) and builds the tree in one pass, keeping the last value of a
+/// repeated key, as inserting in order does. The buffer holds at most [`BATCH`] entries, so a
+/// file repeating one key does not grow it beyond that.
+struct Batched<V> {
+    map: BTreeMap<String, V>,
+    pending: Vec<(String, V)>,
+}
+
+/// Entries buffered before they are added to the map.
+const BATCH: usize = 4096;
+
+impl<V> Default for Batched<V> {
+    fn default() -> Self {
+        Batched {
+            map: BTreeMap::new(),
+            pending: Vec::new(),
+        }
+    }
+}
+
+impl<V> Batched<V> {
+    fn insert(&mut self, key: String, value: V) {
+        self.pending.push((key, value));
+        if self.pending.len() >= BATCH {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        let pending = std::mem::take(&mut self.pending);
+        if self.map.is_empty() {
+            self.map = pending.into_iter().collect();
+        } else {
+            self.map.extend(pending);
+        }
+    }
+
+    /// The value `key` has now (the last one inserted).
+    fn get(&self, key: &str) -> Option<&V> {
+        match self.pending.iter().rev().find(|(k, _)| k == key) {
+            Some((_, v)) => Some(v),
+            None => self.map.get(key),
+        }
+    }
+
+    fn into_map(mut self) -> BTreeMap<String, V> {
+        self.flush();
+        self.map
+    }
+}
+
 /// Multi-part info values (`M` messages) of one key.
 struct MultiInfo {
     key: String,
-    ty: String,
+    ty: Vec<u8>,
     groups: Vec<Vec<u8>>,
 }
 
@@ -174,6 +229,9 @@ struct Parser {
     last_ts: u64,
     appended: VecDeque<u64>,
     meta: Metadata,
+    /// `meta.info` and `meta.parameters` until [`Parser::finish`].
+    info: Batched<String>,
+    params: Batched<f64>,
     multi: Vec<MultiInfo>,
     multi_ids: HashMap<String, usize>,
     param_changes: u64,
@@ -346,19 +404,18 @@ fn hex(b: &[u8]) -> String {
 
 /// Splits an info-style payload `key_len, "type name", value` into its parts. The key is
 /// cut at its first space as bytes: lossy UTF-8 decoding never swallows a space, so this is
-/// the split of the decoded key, without allocating the type.
-fn key_value(p: &[u8]) -> Option<(Cow<'_, str>, String, &[u8])> {
+/// the split of the decoded key. The type stays bytes: parameters only look its kind up.
+fn key_value(p: &[u8]) -> Option<(&[u8], String, &[u8])> {
     let len = usize::from(*p.first()?);
     let key = p.get(1..1 + len)?;
     let space = key.iter().position(|&b| b == b' ')?;
-    let ty = lossy(&key[..space]);
     let name = lossy(&key[space + 1..]).into_owned();
-    Some((ty, name, &p[1 + len..]))
+    Some((&key[..space], name, &p[1 + len..]))
 }
 
 /// A number of a basic type as text, when `b` has exactly its size.
-fn number_text(ty: &str, b: &[u8]) -> Option<String> {
-    let kind = Kind::parse(ty)?;
+fn number_text(ty: &[u8], b: &[u8]) -> Option<String> {
+    let kind = Kind::parse_bytes(ty)?;
     if b.len() != kind.size() {
         return None;
     }
@@ -371,15 +428,15 @@ fn number_text(ty: &str, b: &[u8]) -> Option<String> {
     })
 }
 
-fn number(ty: &str, b: &[u8]) -> Option<f64> {
-    let kind = Kind::parse(ty)?;
+fn number(ty: &[u8], b: &[u8]) -> Option<f64> {
+    let kind = Kind::parse_bytes(ty)?;
     (b.len() == kind.size()).then(|| kind.read(b))
 }
 
 /// Text of an info value: strings as text, numbers as numbers, other bytes as hex (or just
 /// their length when long).
-fn info_text(ty: &str, b: &[u8]) -> String {
-    if ty.starts_with("char[") {
+fn info_text(ty: &[u8], b: &[u8]) -> String {
+    if ty.starts_with(b"char[") {
         return lossy(b).trim_end_matches('\0').to_string();
     }
     if let Some(t) = number_text(ty, b) {
@@ -388,7 +445,7 @@ fn info_text(ty: &str, b: &[u8]) -> String {
     if b.len() <= 64 {
         hex(b).replace(' ', "")
     } else {
-        format!("<{} bytes of {ty}>", b.len())
+        format!("<{} bytes of {}>", b.len(), lossy(ty))
     }
 }
 
@@ -419,6 +476,8 @@ impl Parser {
             last_ts: start_ts,
             appended: VecDeque::new(),
             meta: Metadata::default(),
+            info: Batched::default(),
+            params: Batched::default(),
             multi: Vec::new(),
             multi_ids: HashMap::new(),
             param_changes: 0,
@@ -462,18 +521,18 @@ impl Parser {
             b'F' => self.format(p, off),
             b'I' => match key_value(p) {
                 Some((ty, key, v)) => {
-                    let text = info_text(&ty, v);
-                    self.meta.info.insert(key, text);
+                    let text = info_text(ty, v);
+                    self.info.insert(key, text);
                 }
                 None => self.malformed(off, typ, p.len()),
             },
             b'M' => self.multi_info(p, off),
-            b'P' => match key_value(p).and_then(|(ty, k, v)| Some((k, number(&ty, v)?))) {
+            b'P' => match key_value(p).and_then(|(ty, k, v)| Some((k, number(ty, v)?))) {
                 Some((key, value)) => {
                     if self.in_data {
                         self.param_changes += 1;
                     }
-                    self.meta.parameters.insert(key, value);
+                    self.params.insert(key, value);
                 }
                 None => self.malformed(off, typ, p.len()),
             },
@@ -636,7 +695,7 @@ impl Parser {
                 self.multi_ids.insert(key.clone(), self.multi.len());
                 self.multi.push(MultiInfo {
                     key,
-                    ty: ty.into_owned(),
+                    ty: ty.to_vec(),
                     groups: vec![value.to_vec()],
                 });
             }
@@ -646,7 +705,7 @@ impl Parser {
     fn default_param(&mut self, p: &[u8], off: u64) {
         let parsed = p.split_first().and_then(|(&bits, rest)| {
             let (ty, key, v) = key_value(rest)?;
-            Some((bits, key, number_text(&ty, v)?))
+            Some((bits, key, number_text(ty, v)?))
         });
         let Some((bits, key, text)) = parsed else {
             self.malformed(off, b'Q', p.len());
@@ -659,8 +718,7 @@ impl Parser {
                     1 => "current_setup".to_string(),
                     b => format!("type{b}"),
                 };
-                self.meta
-                    .info
+                self.info
                     .insert(format!("param_default.{which}.{key}"), text.clone());
             }
         }
@@ -779,7 +837,8 @@ impl Parser {
 
         let end = self.last_ts as f64 / 1e6;
         self.meta.modes = modes(&channels, end);
-        self.meta.vehicle = self.meta.info.get("sys_uuid").cloned();
+        // Before the multi-info values, as a `sys_uuid` among them is not the vehicle's.
+        self.meta.vehicle = self.info.get("sys_uuid").cloned();
         self.meta.start_time = gps_start(&channels, self.start_ts);
         for m in std::mem::take(&mut self.multi) {
             let several = m.groups.len() > 1;
@@ -789,14 +848,15 @@ impl Parser {
                 } else {
                     m.key.clone()
                 };
-                self.meta.info.insert(key, info_text(&m.ty, g));
+                self.info.insert(key, info_text(&m.ty, g));
             }
         }
         if self.param_changes > 0 {
-            self.meta
-                .info
+            self.info
                 .insert("param_changes".into(), self.param_changes.to_string());
         }
+        self.meta.info = std::mem::take(&mut self.info).into_map();
+        self.meta.parameters = std::mem::take(&mut self.params).into_map();
 
         let mut warnings = Vec::new();
         if let Some(t) = self.tail.take() {
@@ -939,6 +999,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn batched_maps_keep_the_last_value_of_a_key_as_inserts_do() {
+        let mut b = Batched::default();
+        let mut m = BTreeMap::new();
+        // Twice the buffer, so both the bulk build and the extend after it are exercised.
+        for i in 0..2 * BATCH + 7 {
+            let k = format!("k{}", (i * 7919) % 1000);
+            b.insert(k.clone(), i);
+            m.insert(k.clone(), i);
+            assert_eq!(b.get(&k), Some(&i));
+        }
+        assert_eq!(b.get("k3"), m.get("k3"));
+        assert_eq!(b.get("absent"), None);
+        assert_eq!(b.into_map(), m);
+    }
+
+    #[test]
     fn iso8601_matches_known_instants() {
         assert_eq!(iso8601(0), "1970-01-01T00:00:00.000000Z");
         assert_eq!(
@@ -950,12 +1026,12 @@ mod tests {
 
     #[test]
     fn info_values_read_as_text_numbers_or_hex() {
-        assert_eq!(info_text("char[3]", b"PX4"), "PX4");
-        assert_eq!(info_text("int32_t", &(-5i32).to_le_bytes()), "-5");
-        assert_eq!(info_text("float", &1.5f32.to_le_bytes()), "1.5");
-        assert_eq!(info_text("uint8_t[3]", &[1, 0xab, 2]), "01ab02");
+        assert_eq!(info_text(b"char[3]", b"PX4"), "PX4");
+        assert_eq!(info_text(b"int32_t", &(-5i32).to_le_bytes()), "-5");
+        assert_eq!(info_text(b"float", &1.5f32.to_le_bytes()), "1.5");
+        assert_eq!(info_text(b"uint8_t[3]", &[1, 0xab, 2]), "01ab02");
         assert_eq!(
-            info_text("uint8_t[100]", &[0; 100]),
+            info_text(b"uint8_t[100]", &[0; 100]),
             "<100 bytes of uint8_t[100]>"
         );
     }

@@ -34,10 +34,6 @@ pub(crate) enum Kind {
 }
 
 impl Kind {
-    pub(crate) fn parse(s: &str) -> Option<Kind> {
-        Kind::parse_bytes(s.as_bytes())
-    }
-
     pub(crate) fn parse_bytes(s: &[u8]) -> Option<Kind> {
         Some(match s {
             b"int8_t" => Kind::I8,
