@@ -143,16 +143,16 @@ impl Format {
 ///
 /// The text is split on its ASCII delimiters as bytes (`:`, `;`, ` `, `[`, `]` never occur
 /// inside a multi-byte UTF-8 sequence, so the pieces are exactly those of splitting the
-/// string); `str::split` with a `char` pattern costs a `memchr` call per short piece.
+/// string); `str::split` with a `char` pattern costs a `memchr` call per short piece, and
+/// slice splits walk byte by byte, so the delimiters are found eight bytes at a time
+/// ([`find`]).
 pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
     let owned = lossy(payload).into_owned();
     let text = owned.as_bytes();
     // Where a piece cut from `text` starts in it.
     let at = |piece: &[u8]| piece.as_ptr() as usize - text.as_ptr() as usize;
     let span = |piece: &[u8]| (at(piece), at(piece) + piece.len());
-    let colon = text
-        .iter()
-        .position(|&b| b == b':')
+    let colon = find(text, b':')
         .ok_or_else(|| "format definition without a `:` after the type name".to_string())?;
     let name = utf8(&text[..colon]);
     if name.is_empty() || name.len() > MAX_NAME {
@@ -163,14 +163,22 @@ pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
     }
     // pyulog reads only the part up to a second `:`, if any.
     let body = &text[colon + 1..];
-    let body = body.split(|&b| b == b':').next().unwrap_or_default();
+    let mut rest = &body[..find(body, b':').unwrap_or(body.len())];
     let mut fields = Vec::new();
-    for item in body.split(|&b| b == b';').filter(|s| !s.is_empty()) {
-        let mut parts = item.split(|&b| b == b' ');
-        let ty = parts.next().unwrap_or_default();
-        let fname = parts
-            .next()
+    while !rest.is_empty() {
+        // The pieces of splitting at `;`, empty ones left out.
+        let end = find(rest, b';').unwrap_or(rest.len());
+        let item = &rest[..end];
+        rest = rest.get(end + 1..).unwrap_or_default();
+        if item.is_empty() {
+            continue;
+        }
+        // The first two pieces of splitting the item at ` `.
+        let space = find(item, b' ')
             .ok_or_else(|| format!("field `{}` of `{name}` has no name", utf8(item)))?;
+        let ty = &item[..space];
+        let after = &item[space + 1..];
+        let fname = &after[..find(after, b' ').unwrap_or(after.len())];
         if fname.is_empty() || fname.len() > MAX_NAME {
             return Err(format!(
                 "field `{}` of `{name}` has a name of {} bytes (1..={MAX_NAME} allowed)",
@@ -224,6 +232,34 @@ pub(crate) fn parse_format(payload: &[u8]) -> Result<(String, Format), String> {
             fields,
         },
     ))
+}
+
+/// Position of the first `needle` in `hay`, eight bytes at a time: definitions are split
+/// into pieces of a few bytes each, where a byte loop's compare-and-branch per byte was a
+/// tenth of a small log's decoding.
+fn find(hay: &[u8], needle: u8) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let pattern = LO * u64::from(needle);
+    // A zero byte of `w ^ pattern` is a `needle`; borrows of the subtraction can only mark
+    // bytes above a zero byte, so the lowest marked byte is the first match.
+    let first = |w: u64| {
+        let x = w ^ pattern;
+        let t = x.wrapping_sub(LO) & !x & HI;
+        (t != 0).then(|| (t.trailing_zeros() / 8) as usize)
+    };
+    let mut chunks = hay.chunks_exact(8);
+    let mut base = 0;
+    for c in &mut chunks {
+        if let Some(i) = first(u64::from_le_bytes(arr(c))) {
+            return Some(base + i);
+        }
+        base += 8;
+    }
+    let tail = chunks.remainder();
+    let mut w = [!needle; 8];
+    w[..tail.len()].copy_from_slice(tail);
+    first(u64::from_le_bytes(w)).map(|i| base + i)
 }
 
 /// A piece of valid UTF-8 cut at ASCII delimiters, as `str` (never empty by failure: the
@@ -442,6 +478,26 @@ mod tests {
             f.insert(n, fmt);
         }
         f
+    }
+
+    #[test]
+    fn find_gives_the_first_match_as_a_byte_loop_does() {
+        let hay: Vec<u8> = (0..40usize).map(|i| b"ab;c d:;"[i * 7 % 8]).collect();
+        for len in 0..hay.len() {
+            for start in 0..len {
+                let h = &hay[start..len];
+                for needle in [b';', b' ', b':', b'x', 0x80, 0xff, 0] {
+                    assert_eq!(
+                        find(h, needle),
+                        h.iter().position(|&b| b == needle),
+                        "{h:?} {needle}"
+                    );
+                }
+            }
+        }
+        // Bytes just above and below the needle, which borrows could confuse.
+        let h = [b';' + 1, b';' - 1, 0x01, b';', b';'];
+        assert_eq!(find(&h, b';'), Some(3));
     }
 
     #[test]
