@@ -372,7 +372,13 @@ pub(crate) fn decode(reader: &mut dyn Read) -> Result<FlightLog> {
             break;
         }
         let payload = &s.available()[3..3 + size];
-        p.handle(typ, payload, off)?;
+        // Data messages are nearly all of them: dispatched here, so their short path does not
+        // pay for the large stack frame of the other message types.
+        if typ == b'D' {
+            p.data(payload, off);
+        } else {
+            p.handle(typ, payload, off)?;
+        }
         s.consume(3 + size);
     }
     p.finish()
@@ -564,6 +570,7 @@ impl Parser {
         Ok(())
     }
 
+    #[inline]
     fn data(&mut self, p: &[u8], off: u64) {
         if p.len() < 2 {
             self.malformed(off, b'D', p.len());
