@@ -375,6 +375,39 @@ impl Table {
         pos == bytes.len()
     }
 
+    /// Pushes the whole lines at the start of `buf` (the line reader's pending bytes; the
+    /// first is line `line_no + 1` at byte `offset`) that [`Table::parse_fast`] reads, up to
+    /// the first it does not or the end of the buffer's last whole line. Returns the bytes and
+    /// lines taken, for [`LineReader::consume`]. Each line is cut as
+    /// [`LineReader::next_raw`] cuts it (terminator and one `\r` removed, longer lines left to
+    /// it), so a row goes in exactly as it would one call at a time, without a call and a
+    /// returned line per row.
+    fn push_fast_rows(
+        &mut self,
+        buf: &[u8],
+        line_no: usize,
+        offset: u64,
+    ) -> Result<(usize, usize)> {
+        let mut pos = 0;
+        let mut rows = 0;
+        for newline in memchr::memchr_iter(b'\n', buf) {
+            if newline - pos > MAX_LINE_BYTES {
+                break;
+            }
+            let mut line = &buf[pos..newline];
+            if let Some((b'\r', rest)) = line.split_last() {
+                line = rest;
+            }
+            if !self.parse_fast(line) {
+                break;
+            }
+            self.accept_row(line_no + rows + 1, offset + pos as u64)?;
+            rows += 1;
+            pos = newline + 1;
+        }
+        Ok((pos, rows))
+    }
+
     /// Pushes one data row: [`Table::parse_fast`] when it can, else [`Table::push_line`].
     fn push_raw(&mut self, raw: &RawLine<'_>) -> Result<()> {
         if self.parse_fast(raw.bytes) {
@@ -668,7 +701,15 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         ));
     }
 
-    while let Some(raw) = lines.next_raw()? {
+    loop {
+        // Plain rows straight from the buffer; the next line, when it is something else or
+        // not yet whole in the buffer, takes the line-at-a-time path below.
+        let (bytes, rows) =
+            table.push_fast_rows(lines.pending(), lines.line_no(), lines.bytes_read())?;
+        lines.consume(bytes, rows);
+        let Some(raw) = lines.next_raw()? else {
+            break;
+        };
         if is_skipped_bytes(raw.bytes) {
             // A comment must be text too.
             raw.text()?;
@@ -693,7 +734,14 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
             let name = table.names[index].clone();
             info.insert("time".to_string(), format!("column `{name}`"));
             let t = std::mem::take(&mut table.columns[index]);
-            if let Some(dt) = median_period(&t) {
+            // The median step is only needed for these warnings; finding it is a selection
+            // over a copy of every step, so it is skipped when neither can be given.
+            let seconds_like = table.units[index].is_some() || !median_step_at_least(&t, 100.0);
+            let median = match (seconds_like, options.sample_time) {
+                (true, None) => None,
+                _ => median_period(&t),
+            };
+            if let Some(dt) = median {
                 if table.units[index].is_none() && dt >= 100.0 {
                     warnings.push(format!(
                         "time column `{name}` steps by {dt} s (median); if it is in ms or us, \
@@ -780,6 +828,19 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         channels,
         warnings,
     })
+}
+
+/// Whether [`median_period`] of `t` (finite, strictly increasing times) is at least
+/// `threshold`, without finding it: the middle of the sorted steps is at least `threshold`
+/// exactly when no more steps than the middle's index are below it. The steps are positive
+/// (never NaN), so `<` orders them as `median_period`'s `total_cmp` does.
+fn median_step_at_least(t: &[f64], threshold: f64) -> bool {
+    if t.len() < 2 {
+        return false;
+    }
+    let mid = (t.len() - 1) / 2;
+    let below = t.windows(2).filter(|w| w[1] - w[0] < threshold).count();
+    below <= mid
 }
 
 /// Builds the empty table from header names: units split off, empty names replaced,
@@ -898,6 +959,30 @@ mod tests {
             want.map(|(v, n)| (v.to_bits(), n)),
             "{text:?}"
         );
+    }
+
+    #[test]
+    fn the_median_step_test_agrees_with_median_period_at_the_threshold() {
+        for steps in [
+            &[50.0, 150.0][..],
+            &[50.0, 50.0, 150.0],
+            &[50.0, 150.0, 150.0],
+            &[99.99, 100.0],
+            &[100.0, 99.99, 99.99],
+            &[100.0, 100.0, 1.0, 1.0],
+            &[100.0, 100.0, 100.0, 1.0, 1.0],
+            &[1e-3; 7],
+            &[250.0; 5],
+            &[1.0],
+            &[],
+        ] {
+            let mut t = vec![0.0];
+            for s in steps {
+                t.push(t[t.len() - 1] + s);
+            }
+            let want = median_period(&t).is_some_and(|m| m >= 100.0);
+            assert_eq!(median_step_at_least(&t, 100.0), want, "{steps:?}");
+        }
     }
 
     #[test]

@@ -86,6 +86,28 @@ impl<'r> LineReader<'r> {
         self.next_offset
     }
 
+    /// The bytes read and not yet returned as lines, for a caller that takes whole lines
+    /// straight from the buffer (then [`LineReader::consume`]) instead of one
+    /// [`LineReader::next_raw`] call per line.
+    pub(crate) fn pending(&self) -> &[u8] {
+        &self.buf[self.start..self.end]
+    }
+
+    /// The number of the last line returned or consumed (0 before the first).
+    pub(crate) fn line_no(&self) -> usize {
+        self.line_no
+    }
+
+    /// Marks the first `bytes` pending bytes, `lines` whole lines each with its `\n`, as read.
+    /// Taking lines this way is for lines after the first (whose byte order mark
+    /// [`LineReader::next_raw`] removes), each at most [`MAX_LINE_BYTES`] before its `\n`.
+    pub(crate) fn consume(&mut self, bytes: usize, lines: usize) {
+        debug_assert!(self.line_no > 0 && bytes <= self.end - self.start);
+        self.start += bytes;
+        self.next_offset += bytes as u64;
+        self.line_no += lines;
+    }
+
     /// The next line as text, `None` at the end of the file.
     pub(crate) fn next_line(&mut self) -> Result<Option<Line<'_>>> {
         match self.next_raw()? {

@@ -577,3 +577,40 @@ fn rows_the_fast_path_hands_over_still_get_the_general_errors() {
     let (msg, _) = error(&latin1, &DecodeOptions::default());
     assert!(msg.contains("line 3 is not UTF-8"), "{msg}");
 }
+
+#[test]
+fn a_time_column_stepping_by_hundreds_of_seconds_warns_with_its_median_step() {
+    // Steps 50, 150, 150, 150: median 150 s.
+    let log = decode("t,u\n0,1\n50,2\n200,3\n350,4\n500,5\n");
+    let warning = log
+        .warnings
+        .iter()
+        .find(|w| w.contains("steps by"))
+        .expect("a warning about the time steps");
+    assert!(warning.contains("steps by 150 s (median)"), "{warning}");
+    // Steps 50, 50, 150: median 50 s, no warning; nor with a unit on the header.
+    for text in [
+        "t,u\n0,1\n50,2\n100,3\n250,4\n",
+        "t [ms],u\n0,1\n500,2\n1000,3\n",
+    ] {
+        let log = decode(text);
+        assert!(
+            !log.warnings.iter().any(|w| w.contains("steps by")),
+            "{text:?}: {:?}",
+            log.warnings
+        );
+    }
+    // A given sample time unlike the median step is named with the median.
+    let options = DecodeOptions {
+        sample_time: Some(0.01),
+        ..DecodeOptions::default()
+    };
+    let log = decode_bytes(b"t,u\n0,1\n0.02,2\n0.04,3\n", &options).unwrap();
+    assert!(
+        log.warnings
+            .iter()
+            .any(|w| w.contains("sample time 0.01 s was not used") && w.contains("0.02 s")),
+        "{:?}",
+        log.warnings
+    );
+}
