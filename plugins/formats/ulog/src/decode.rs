@@ -786,24 +786,29 @@ impl Parser {
     }
 
     fn finish(mut self) -> Result<FlightLog> {
-        let mut channels = Vec::new();
-        let mut unordered = Vec::new();
-        for t in std::mem::take(&mut self.topics) {
+        // Flattened first, so the channel list is allocated once at its final length.
+        let topics = std::mem::take(&mut self.topics);
+        let mut flat = Vec::with_capacity(topics.len());
+        for t in topics {
             if t.records.count == 0 {
                 continue;
             }
             let prefix = format!("{}[{}]/", t.name, t.multi_id);
-            let fields = match self.formats.flatten(&t.name, &prefix) {
-                Ok(f) => f,
+            match self.formats.flatten(&t.name, &prefix) {
+                Ok(fields) => flat.push((t, prefix, fields)),
                 Err(e) => {
                     let name = t.name.clone();
                     self.issues
                         .add("skipped topics whose format cannot be used", 0, || {
                             format!("`{name}`: {e}")
                         });
-                    continue;
                 }
-            };
+            }
+        }
+        // Each topic gives its fields, or its time stamp alone.
+        let mut channels = Vec::with_capacity(flat.iter().map(|(_, _, f)| f.len().max(1)).sum());
+        let mut unordered = Vec::new();
+        for (t, prefix, fields) in flat {
             let size = t.shape.size;
             // One pass over the records: the raw time stamps first, then every field.
             let plan: Vec<(usize, Kind)> = std::iter::once((t.timestamp, Kind::U64))
@@ -814,12 +819,16 @@ impl Parser {
             let mut time = columns.next().unwrap_or_default();
             // A topic with nothing but a time stamp stays visible, with its sample count.
             let raw_time = fields.is_empty().then(|| time.clone());
+            // Converted and checked in one pass (`prev` starts as NaN: no pair yet).
+            let mut backwards = 0usize;
+            let mut prev = f64::NAN;
             for x in &mut time {
                 *x /= 1e6;
+                backwards += usize::from(*x <= prev);
+                prev = *x;
             }
             // Moved, not copied: one time vector per topic, shared by its fields.
             let time = Times::from(time);
-            let backwards = time.windows(2).filter(|w| w[1] <= w[0]).count();
             if backwards > 0 {
                 unordered.push(format!("{}[{}] ({backwards}x)", t.name, t.multi_id));
             }
