@@ -59,8 +59,10 @@
 //! its record into its topic's chunk. At the end each topic is cut into f64 columns of their
 //! final size from L1-sized blocks of records (each record is read once, however many fields
 //! it has), and its records are freed before the next topic. Definitions are parsed once, at
-//! the byte level, and shared; channel names are built once while flattening. Nothing is
-//! allocated per sample or hashed per message.
+//! the byte level (delimiters found eight bytes at a time), and shared; channel names are
+//! built once while flattening. Info values and parameters are gathered in a buffer and the
+//! maps built in bulk (PX4 writes parameters sorted, so one insert each cost a walk down the
+//! tree). Nothing is allocated per sample or hashed per message.
 //!
 //! Most of the cost is the output itself. The channels of one topic instance share one time
 //! vector ([`sysid_core::Times`]), so `sample.ulg` (4.05 MB) decodes to 7.1 MB and a 100 MB
@@ -76,47 +78,64 @@
 //! `ulog_output_floor` bench (allocate and write the same vectors, decode nothing) bounds the
 //! throughput from above.
 //!
-//! `bench/ulog_vs_pyulog.sh` (2026-12-13, commit `b860215`, 2 shared cores, load average
-//! 1.6-2.6): CPU time per decode streaming the file from disk as `sysid` does, at least 100 MB
-//! per process, median of 5 interleaved rounds, against `pyulog.ULog(path)` (1.3.0, best of 3
-//! in one process, CPU time). The "glibc" column is the same script on commit `d67de95`, before
-//! mimalloc (ratio with glibc's defaults / with
+//! `ROUNDS=3 CRITERION=0 bench/ulog_vs_pyulog.sh` (2026-12-13 12:58, commit `9891090`, 2
+//! shared cores, load average 2.0-2.5 with another engineer's bench running): CPU time per
+//! decode streaming the file from disk as `sysid` does, at least 100 MB per process, median of
+//! 3 interleaved rounds, against `pyulog.ULog(path)` (1.3.0, best of 3 in one process, CPU
+//! time). The "b860215" column is the same script before the fixed costs below were cut (5
+//! rounds, load 1.6-2.6); the "glibc" column the script on commit `d67de95`, before mimalloc
+//! (ratio with glibc's defaults / with
 //! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`,
 //! which keeps freed memory).
 //!
-//! | log | MB | MB/s | pyulog MB/s | ratio | glibc | peak RSS |
-//! |---|---|---|---|---|---|---|
-//! | sample.ulg | 4.05 | 1430 | 51.6 | 28.7x | 18.9x / 29.7x | 14.6 MB |
-//! | sample_appended_multiple.ulg | 0.49 | 910 | 43.7 | 21.0x | 16.6x / 13.3x | 4.6 MB |
-//! | sample_log_small.ulg | 0.92 | 964 | 44.7 | 21.6x | 14.8x / 18.6x | 5.8 MB |
-//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1111 | 54.5 | 20.4x | 13.2x / 16.1x | 9.3 MB |
-//! | sample_px4_events.ulg | 1.56 | 984 | 39.5 | 24.8x | 18.0x / 22.7x | 7.9 MB |
-//! | sample.ulg's data x25 (one log) | 100.47 | 568 | 55.3 | 9.7x | 8.5x | 274 MB |
+//! | log | MB | MB/s | pyulog MB/s | ratio | b860215 | glibc | peak RSS |
+//! |---|---|---|---|---|---|---|---|
+//! | sample.ulg | 4.05 | 886 | 47.9 | 25.2x | 28.7x | 18.9x / 29.7x | 14.6 MB |
+//! | sample_appended_multiple.ulg | 0.49 | 720 | 37.3 | 27.3x | 21.0x | 16.6x / 13.3x | 4.7 MB |
+//! | sample_log_small.ulg | 0.92 | 1005 | 39.2 | 26.7x | 21.6x | 14.8x / 18.6x | 5.7 MB |
+//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1011 | 50.2 | 20.6x | 20.4x | 13.2x / 16.1x | 9.2 MB |
+//! | sample_px4_events.ulg | 1.56 | 719 | 37.1 | 23.6x | 24.8x | 18.0x / 22.7x | 7.7 MB |
+//! | sample.ulg's data x25 (one log) | 100.47 | 414 | 46.7 | 8.9x | 9.7x | 8.5x | 274 MB |
 //!
-//! Wall-clock ratios in the same run are 1-4 points higher (21.8x-32.3x; 9.8x on the 100 MB
-//! log). From memory (criterion, one process decoding at least 100 MB per iteration, wall
-//! clock, against pyulog's wall-clock rate) the ratios were 33.2x (`sample.ulg`), 23.0x, 25.2x,
-//! 22.7x and 26.5x, and the output floor 233x. In a 5-round A/B of the example built with
-//! glibc's malloc and with mimalloc, interleaved on the same machine, mimalloc was 1.23-1.52x
-//! faster on the five logs and 1.07x on the 100 MB log. The small logs vary by about 20% from
-//! run to run (pyulog too: 47.5 MB/s on `sample.ulg` in one run, 51.6 in this one).
+//! The load made this run noisy (MB/s and ratios are medians taken separately, so they do not
+//! divide; a run 8 minutes earlier gave 17.9x, 25.0x, 23.8x, 20.9x, 25.5x and 9.4x, its
+//! `sample.ulg` figure pulled down by a few slow decodes). The fairer comparison is an A/B of
+//! the example built on `52ed6b8` and on `9891090`, alternated 5 times on the same machine
+//! (`--repeat 300`, least CPU time per decode of the 5): `sample_appended_multiple.ulg`
+//! 551 -> 423 us (1.30x), `sample_log_small.ulg` 928 -> 810 us (1.15x),
+//! `sample_logging_tagged_and_default_params.ulg` 1547 -> 1432 us (1.08x),
+//! `sample_px4_events.ulg` 1369 -> 1293 us (1.06x), `sample.ulg` 2456 -> 2505 us (unchanged
+//! within the noise: its time is the columns). From memory (criterion, one process decoding at
+//! least 100 MB per iteration, wall clock, against pyulog's wall-clock rate in the earlier run)
+//! the ratios were 35.1x (`sample.ulg`), 27.5x, 26.9x, 23.9x and 27.0x (33.2x, 23.0x, 25.2x,
+//! 22.7x and 26.5x on `b860215`), and the output floor 226x. In a 5-round A/B of the example
+//! built with glibc's malloc and with mimalloc, interleaved on the same machine, mimalloc was
+//! 1.23-1.52x faster on the five logs and 1.07x on the 100 MB log. The small logs vary by about
+//! 20% from run to run (pyulog too: 37.3-51.6 MB/s from run to run).
 //!
 //! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log; mimalloc adds
 //! 1-3 MB on the small logs). On the 100 MB log it is 2.7x the file (as with glibc), of which
 //! the returned channels are 1.8x (178 MB); pyulog needs 94 MB above its import there.
 //!
-//! So the goal of issue 3, 25x pyulog, is met on `sample.ulg` from disk and from memory and on
-//! `sample_px4_events.ulg` and `sample_log_small.ulg` from memory, and missed by up to a fifth
-//! on the other small logs from disk and by 2.5x on the 100 MB log in a fresh process. What is
-//! left there: in a fresh process the 100 MB log's 66 k page faults are about 60% of its CPU
-//! time (`perf stat`: 0.09-0.13 of 0.15-0.17 s in the kernel; huge pages would cut the faults
-//! but are erratic here, above), and on the small logs the fixed costs are spread thin
-//! (`perf` on 400 decodes of `sample_appended_multiple.ulg`: parsing definitions 10%,
-//! parameter and info maps about 10%, reading the file 9%, allocation about 8%).
+//! So the goal of issue 3, 25x pyulog, is met from disk by CPU time on `sample.ulg`,
+//! `sample_appended_multiple.ulg` and `sample_log_small.ulg` in this run and from memory on
+//! all five logs but `sample_logging_tagged_and_default_params.ulg` (23.9x); it is missed by
+//! up to a fifth on that log and `sample_px4_events.ulg` from disk, and by 2.8x on the 100 MB
+//! log in a fresh process. What is left there: in a fresh process the 100 MB log's 66 k page
+//! faults are about 60% of its CPU time (`perf stat`: 0.09-0.13 of 0.15-0.17 s in the kernel;
+//! huge pages would cut the faults but are erratic here, above). On the small logs (`perf` on
+//! 3000 decodes of `sample_appended_multiple.ulg` after the changes): cutting records into
+//! columns 17% (the output), the read loop with the data messages 12%, copying records
+//! (`memmove`) 10%,
+//! reading the file in the kernel 11%, parsing definitions 7% (was 10-13%), allocation about
+//! 10%, UTF-8 checks 4%, the info and parameter maps under 2% (was about 12%).
 //! Converting each topic's records to columns a block at a time during the pass (no raw
 //! records kept, columns grown by doubling) was tried: it removed a quarter of the page
 //! faults on the 100 MB log but was slower on every repeated decode (reallocation copies,
-//! glibc's dynamic mmap threshold), so the records stay.
+//! glibc's dynamic mmap threshold), so the records stay. Also tried and dropped: parsing a
+//! definition in one byte-by-byte pass with a state per field (slower than the slice splits it
+//! replaced: a branch per byte), and growing the read window into a new buffer that takes only
+//! the unread bytes (no difference beyond the noise).
 //!
 //! # Why not the `px4-ulog` crate
 //!
