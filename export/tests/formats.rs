@@ -3,6 +3,7 @@
 //! these tests; the generated code is parsed here.
 #![allow(clippy::unwrap_used)]
 
+#[path = "../../tests/support/fit_reports.rs"]
 mod common;
 
 use nalgebra::Complex;

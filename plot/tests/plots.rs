@@ -2,6 +2,7 @@
 //! well-formed SVG with its axis labels and curves, and clear errors when a series is missing.
 #![allow(clippy::unwrap_used)]
 
+#[path = "../../tests/support/fit_reports.rs"]
 mod common;
 
 use sysid_core::FitReport;

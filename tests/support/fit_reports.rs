@@ -1,5 +1,9 @@
 //! Real fit reports for the tests: the bundled dryer record (DaISy 96-006) through the same
 //! registry the CLI uses, and a synthetic two-input record for the MISO cases.
+//!
+//! One file included by path (`#[path] mod common;`) by the integration tests of `sysid-plot`
+//! and `sysid-export`, which need the same reports: a crate of its own for these few helpers
+//! would cost both a build and a dependency for test code only.
 #![allow(clippy::unwrap_used, dead_code)]
 
 use sysid_core::{DatasetSpec, DecodeOptions, FitContext, FitReport, FlightLog, RawParams, Window};
