@@ -724,6 +724,15 @@ pub(super) mod tests {
     use crate::app::{ModelEvent, new_id, now_rfc3339};
     use crate::config::Config;
 
+    /// A GetLatestModel request without series.
+    fn latest_req(vehicle: &str, name: &str) -> pb::GetLatestModelRequest {
+        pb::GetLatestModelRequest {
+            vehicle: vehicle.into(),
+            name: name.into(),
+            include_series: false,
+        }
+    }
+
     /// An app on a fresh data directory (kept alive by the returned guard).
     pub(crate) async fn app() -> (App, tempfile::TempDir) {
         let dir = tempfile::tempdir().unwrap();
@@ -912,64 +921,29 @@ pub(super) mod tests {
         assert_eq!(app.model_by_id(p.fleet_id, &v1).await.unwrap(), m);
 
         let latest = app
-            .get_latest_model(
-                &p,
-                pb::GetLatestModelRequest {
-                    vehicle: "q1".into(),
-                    name: "roll".into(),
-                    include_series: false,
-                },
-            )
+            .get_latest_model(&p, latest_req("q1", "roll"))
             .await
             .unwrap();
         assert_eq!((latest.model_id.as_str(), latest.version), (v2.as_str(), 2));
         assert_eq!(latest.parameters[0].value, -0.8);
 
         let e = app
-            .get_latest_model(
-                &p,
-                pb::GetLatestModelRequest {
-                    vehicle: "q9".into(),
-                    name: "roll".into(),
-                    include_series: false,
-                },
-            )
+            .get_latest_model(&p, latest_req("q9", "roll"))
             .await
             .unwrap_err();
         assert_eq!((e.code, field(&e)), (Code::NotFound, "vehicle"));
         let e = app
-            .get_latest_model(
-                &p,
-                pb::GetLatestModelRequest {
-                    vehicle: "q1".into(),
-                    name: "yaw".into(),
-                    include_series: false,
-                },
-            )
+            .get_latest_model(&p, latest_req("q1", "yaw"))
             .await
             .unwrap_err();
         assert_eq!((e.code, field(&e)), (Code::NotFound, "name"));
         let e = app
-            .get_latest_model(
-                &p,
-                pb::GetLatestModelRequest {
-                    vehicle: "q 1".into(),
-                    name: "roll".into(),
-                    include_series: false,
-                },
-            )
+            .get_latest_model(&p, latest_req("q 1", "roll"))
             .await
             .unwrap_err();
         assert_eq!((e.code, field(&e)), (Code::InvalidArgument, "vehicle"));
         let e = app
-            .get_latest_model(
-                &p,
-                pb::GetLatestModelRequest {
-                    vehicle: "q1".into(),
-                    name: String::new(),
-                    include_series: false,
-                },
-            )
+            .get_latest_model(&p, latest_req("q1", ""))
             .await
             .unwrap_err();
         assert_eq!((e.code, field(&e)), (Code::InvalidArgument, "name"));
@@ -1276,14 +1250,7 @@ pub(super) mod tests {
             .unwrap_err();
         assert_eq!((e.code, field(&e)), (Code::NotFound, "model_id"));
         let e = app
-            .get_latest_model(
-                &b,
-                pb::GetLatestModelRequest {
-                    vehicle: "q1".into(),
-                    name: "roll".into(),
-                    include_series: false,
-                },
-            )
+            .get_latest_model(&b, latest_req("q1", "roll"))
             .await
             .unwrap_err();
         assert_eq!((e.code, field(&e)), (Code::NotFound, "vehicle"));
