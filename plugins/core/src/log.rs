@@ -330,6 +330,12 @@ pub trait Decoder: Send + Sync {
     fn sniff(&self, head: &[u8]) -> bool;
     /// Decodes a whole log. Must never panic and never allocate from an unchecked length.
     fn decode(&self, reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog>;
+    /// Decodes a whole log already in memory: the same log as [`Decoder::decode`] on a reader
+    /// of these bytes. The default does exactly that; a decoder overrides it when it can read
+    /// the bytes in place (no copy into a read window or into buffers of its own).
+    fn decode_bytes(&self, bytes: &[u8], options: &DecodeOptions) -> Result<FlightLog> {
+        self.decode(&mut &bytes[..], options)
+    }
 }
 
 /// Picks the decoder whose `sniff` accepts `head`, first match in registry order.

@@ -50,7 +50,7 @@ pub fn decode_bytes(
     let decoders = decoders();
     let head = &bytes[..bytes.len().min(SNIFF_BYTES)];
     let decoder = pick(&decoders, head, format)?;
-    decoder.decode(&mut &bytes[..], options)
+    decoder.decode_bytes(bytes, options)
 }
 
 /// Opens and decodes a log file, detecting its format by content unless `format` names one.

@@ -5,6 +5,11 @@
 //! allocated at their final size, and its chunks are freed before the next topic, so memory
 //! peaks at the output plus the records of one topic (and the records are never more than
 //! the file).
+//!
+//! Keeping only the offsets of the records when the input is in memory was tried: it was
+//! slower on three of the five logs and by 40% on a 100 MB log (the records of one topic are
+//! scattered over the file, so cutting them into columns missed the cache at every record,
+//! where the copy made during the sequential pass is read back sequentially).
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Read;
@@ -14,7 +19,7 @@ use sysid_core::{Channel, Error, FlightLog, Metadata, ModeSegment, Result, Times
 
 use crate::format::{Formats, Kind, MAX_NAME, Shape, le_u64, lossy, parse_format};
 use crate::modes::nav_state_name;
-use crate::stream::Stream;
+use crate::stream::{Slice, Source, Stream};
 
 pub(crate) const ID: &str = "ulog";
 pub(crate) const MAGIC: [u8; 7] = [0x55, 0x4c, 0x6f, 0x67, 0x01, 0x12, 0x35];
@@ -244,7 +249,16 @@ struct Parser {
 
 /// Decodes a whole ULog stream.
 pub(crate) fn decode(reader: &mut dyn Read) -> Result<FlightLog> {
-    let mut s = Stream::new(reader);
+    run(&mut Stream::new(reader))
+}
+
+/// Decodes a ULog file in memory, reading its messages in place (no read window).
+pub(crate) fn decode_slice(bytes: &[u8]) -> Result<FlightLog> {
+    run(&mut Slice::new(bytes))
+}
+
+/// The one parser of both inputs.
+fn run<S: Source>(s: &mut S) -> Result<FlightLog> {
     let have = s.fill(HEADER_LEN)?;
     let head = s.available();
     if have == 0 {

@@ -185,6 +185,10 @@ impl Decoder for UlogDecoder {
     fn decode(&self, reader: &mut dyn Read, _options: &DecodeOptions) -> Result<FlightLog> {
         decode::decode(reader)
     }
+
+    fn decode_bytes(&self, bytes: &[u8], _options: &DecodeOptions) -> Result<FlightLog> {
+        decode::decode_slice(bytes)
+    }
 }
 
 /// The decoder as the registry holds it.
@@ -192,8 +196,10 @@ pub fn decoder() -> Box<dyn Decoder> {
     Box::new(UlogDecoder)
 }
 
-/// Decodes a ULog file held in memory (a shorthand for [`Decoder::decode`] on a slice).
+/// Decodes a ULog file held in memory, as [`Decoder::decode_bytes`] does.
+///
+/// The same log as [`Decoder::decode`] on a reader of the same bytes, but messages are read
+/// where they lie instead of through a read window.
 pub fn decode_bytes(bytes: &[u8]) -> Result<FlightLog> {
-    let mut reader = bytes;
-    decode::decode(&mut reader)
+    decode::decode_slice(bytes)
 }

@@ -1,11 +1,97 @@
-//! A forward-only byte window over `dyn Read`.
+//! The input of the decoder: a forward-only byte window over `dyn Read`, or a slice already in
+//! memory.
 //!
+//! [`Stream`] (a reader):
 //! ULog messages are at most 3 + 65535 bytes, so a window of a few times that size always
 //! holds one whole message: memory stays constant whatever the file size, and the hot loop
 //! slices messages straight out of the window instead of copying each one. The window starts
 //! small and grows only as far as the input needs (a tiny file costs a tiny buffer).
+//!
+//! [`Slice`] (bytes in memory, [`crate::decode_bytes`] and [`sysid_core::Decoder::decode_bytes`]):
+//! no window, so messages are read where they lie.
 
 use std::io::{ErrorKind, Read};
+
+/// What the parser needs of its input; both implementations behave the same at every byte.
+pub(crate) trait Source {
+    /// Byte offset of the next unread byte in the input.
+    fn offset(&self) -> u64;
+    /// Makes at least `n` bytes (at most the window) available unless the input ends first;
+    /// returns how many are available.
+    fn fill(&mut self, n: usize) -> std::io::Result<usize>;
+    /// The available bytes.
+    fn available(&self) -> &[u8];
+    /// Marks `n` available bytes as read.
+    fn consume(&mut self, n: usize);
+    /// Reads up to the absolute offset `target` (nothing if already past it); false when the
+    /// input ends before it, having read everything.
+    fn skip_to(&mut self, target: u64) -> std::io::Result<bool>;
+    /// Reads past the next occurrence of `pattern`; false when there is none, having read
+    /// everything.
+    fn skip_past(&mut self, pattern: &[u8]) -> std::io::Result<bool>;
+}
+
+/// A slice in memory read from its start.
+pub(crate) struct Slice<'a> {
+    all: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Slice<'a> {
+    pub(crate) fn new(all: &'a [u8]) -> Self {
+        Slice { all, pos: 0 }
+    }
+}
+
+impl Source for Slice<'_> {
+    #[inline]
+    fn offset(&self) -> u64 {
+        self.pos as u64
+    }
+
+    #[inline]
+    fn fill(&mut self, _n: usize) -> std::io::Result<usize> {
+        Ok(self.all.len() - self.pos)
+    }
+
+    #[inline]
+    fn available(&self) -> &[u8] {
+        &self.all[self.pos..]
+    }
+
+    #[inline]
+    fn consume(&mut self, n: usize) {
+        debug_assert!(self.pos + n <= self.all.len());
+        self.pos += n;
+    }
+
+    fn skip_to(&mut self, target: u64) -> std::io::Result<bool> {
+        match usize::try_from(target) {
+            Ok(t) if t <= self.all.len() => {
+                self.pos = self.pos.max(t);
+                Ok(true)
+            }
+            _ => {
+                self.pos = self.all.len();
+                Ok(false)
+            }
+        }
+    }
+
+    fn skip_past(&mut self, pattern: &[u8]) -> std::io::Result<bool> {
+        let rest = &self.all[self.pos..];
+        match rest.windows(pattern.len()).position(|w| w == pattern) {
+            Some(i) => {
+                self.pos += i + pattern.len();
+                Ok(true)
+            }
+            None => {
+                self.pos = self.all.len();
+                Ok(false)
+            }
+        }
+    }
+}
 
 /// Largest window: four times the largest possible message, so refills are rare.
 const WINDOW: usize = 256 * 1024;
@@ -36,29 +122,7 @@ impl<'a> Stream<'a> {
         }
     }
 
-    /// File offset of the next unread byte.
-    pub(crate) fn offset(&self) -> u64 {
-        self.base + self.pos as u64
-    }
-
-    /// The unread bytes currently in the window (may be fewer than the file has left).
-    #[inline]
-    pub(crate) fn available(&self) -> &[u8] {
-        &self.buf[self.pos..self.end]
-    }
-
-    /// Makes at least `n` unread bytes available (`n <= WINDOW`); returns how many are, which
-    /// is fewer than `n` only at the end of the input.
-    #[inline]
-    pub(crate) fn fill(&mut self, n: usize) -> std::io::Result<usize> {
-        debug_assert!(n <= WINDOW);
-        if self.end - self.pos >= n || self.eof {
-            return Ok(self.end - self.pos);
-        }
-        self.refill(n)
-    }
-
-    /// The slow half of [`Stream::fill`], kept out of line so the per-message check inlines.
+    /// The slow half of [`Source::fill`], kept out of line so the per-message check inlines.
     #[cold]
     #[inline(never)]
     fn refill(&mut self, n: usize) -> std::io::Result<usize> {
@@ -87,17 +151,41 @@ impl<'a> Stream<'a> {
         }
         Ok(self.end - self.pos)
     }
+}
+
+impl Source for Stream<'_> {
+    /// File offset of the next unread byte.
+    fn offset(&self) -> u64 {
+        self.base + self.pos as u64
+    }
+
+    /// The unread bytes currently in the window (may be fewer than the file has left).
+    #[inline]
+    fn available(&self) -> &[u8] {
+        &self.buf[self.pos..self.end]
+    }
+
+    /// Makes at least `n` unread bytes available (`n <= WINDOW`); returns how many are, which
+    /// is fewer than `n` only at the end of the input.
+    #[inline]
+    fn fill(&mut self, n: usize) -> std::io::Result<usize> {
+        debug_assert!(n <= WINDOW);
+        if self.end - self.pos >= n || self.eof {
+            return Ok(self.end - self.pos);
+        }
+        self.refill(n)
+    }
 
     /// Marks `n` available bytes as read.
     #[inline]
-    pub(crate) fn consume(&mut self, n: usize) {
+    fn consume(&mut self, n: usize) {
         debug_assert!(self.pos + n <= self.end);
         self.pos += n;
     }
 
-    /// Skips forward to file offset `target` (at or after [`Stream::offset`]); returns false
+    /// Skips forward to file offset `target` (at or after [`Source::offset`]); returns false
     /// when the input ends first.
-    pub(crate) fn skip_to(&mut self, target: u64) -> std::io::Result<bool> {
+    fn skip_to(&mut self, target: u64) -> std::io::Result<bool> {
         while self.offset() < target {
             let want = usize::try_from(target - self.offset())
                 .unwrap_or(usize::MAX)
@@ -113,7 +201,7 @@ impl<'a> Stream<'a> {
 
     /// Advances to just after the next occurrence of `pattern` (at most 64 bytes long);
     /// returns false, with everything consumed, when the input ends without one.
-    pub(crate) fn skip_past(&mut self, pattern: &[u8]) -> std::io::Result<bool> {
+    fn skip_past(&mut self, pattern: &[u8]) -> std::io::Result<bool> {
         loop {
             let have = self.fill(WINDOW)?;
             let window = self.available();
