@@ -19,7 +19,10 @@
 #     Ratios are per round, then the median over the rounds.
 #  3. One real 100 MB ULog: sample.ulg with its data section repeated 25 times (subscriptions kept,
 #     time stamps shifted so they keep increasing), in the same rounds, one decode each; and the
-#     peak RSS (/usr/bin/time) of both on it and of the example on each of the five logs.
+#     peak RSS (/usr/bin/time) of both on it and of the example on each of the five logs. Also in
+#     each round, in a fresh process, the output floor: `ulog_decode --floor` allocating and
+#     writing as many bytes of f64 vectors as that log decodes to, nothing read or decoded. Its
+#     ratio to pyulog is the most any decoder returning f64 channels can reach on this machine.
 #
 # MB = 10^6 bytes. The load average is printed at the start and the end.
 # Usage: bench/ulog_vs_pyulog.sh   (needs ../shared/tools/setup-oracles.sh to have run)
@@ -76,6 +79,7 @@ PY
 files=()
 for n in "${names[@]}"; do files+=("$logs/$n"); done
 files+=("$big")
+big_out=$("$bin" "$big" | sed -n 's/.*output_bytes=\([0-9]*\).*/\1/p')
 
 cat >"$work/pyulog_time.py" <<'PY'
 import os, sys, time, pyulog
@@ -117,6 +121,7 @@ for r in $(seq "$rounds"); do
       echo "$r $(basename "$f") kept $(GLIBC_TUNABLES=$keep "$bin" "$f" --repeat "$n")" >>"$work/ours.txt"
     fi
   done
+  echo "$r floor default $("$bin" "$big" --floor "$big_out")" >>"$work/ours.txt"
   "$py" "$work/pyulog_time.py" 3 "${files[@]:0:5}" | sed "s/^/$r\t/" >>"$work/pyulog.tsv"
   "$py" "$work/pyulog_time.py" 1 "$big" | sed "s/^/$r\t/" >>"$work/pyulog.tsv"
 done
@@ -180,6 +185,10 @@ for n in names + [big]:
 out = val(open(os.path.join(work, f"rss-{big}.txt")).read(), "output_bytes") / 1e6
 prss = val(open(os.path.join(work, "rss-pyulog.txt")).read(), "rss_kb") * 1024 / 1e6
 base = val(open(os.path.join(work, "rss-pyulog-import.txt")).read(), "rss_kb") * 1024 / 1e6
-print(f"\n3. peak RSS on the {size[big]:.1f} MB log: sysid {rss[big]:.1f} MB ({rss[big] / size[big]:.2f}x the file; "
+fl = [ours[r, "floor", "default"][1] for r in R]
+print(f"\n3. output floor in a fresh process (allocate and write {out:.1f} MB of f64 vectors, nothing decoded): "
+      f"{med(fl) * 1e3:.0f} ms CPU, median of {rounds}; pyulog/floor = "
+      f"{med(pyu[r, big][1] / ours[r, 'floor', 'default'][1] for r in R):.1f}x, the most a decoder returning f64 channels can reach here")
+print(f"   peak RSS on the {size[big]:.1f} MB log: sysid {rss[big]:.1f} MB ({rss[big] / size[big]:.2f}x the file; "
       f"the decoded channels alone are {out:.1f} MB), pyulog {prss:.1f} MB ({prss - base:.1f} MB above `import pyulog`)")
 PY

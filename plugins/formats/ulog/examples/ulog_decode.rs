@@ -9,6 +9,7 @@
 //! | `--repeat N` | decode N times (each log dropped before the next); the time printed is the median |
 //! | `--mem` | read the file into memory once and decode from there (default: stream it from disk through a 64 KiB `BufReader`, as `sysid` does) |
 //! | `--digest` | also print an FNV-1a digest of everything decoded, to check that two builds agree bit for bit |
+//! | `--floor BYTES [VECTORS]` | read and decode nothing (FILE is ignored): allocate and write BYTES of f64 in VECTORS vectors (default 286, as many as the channels and time vectors of the 100 MB log), and print the time: what returning the channels alone costs in a fresh process |
 //!
 //! Besides the wall-clock time (median per decode) it prints the CPU time per decode (the
 //! mean, from `/proc/self/schedstat` before and after all of them: the kernel updates it
@@ -28,9 +29,20 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some(path) = args.first().filter(|a| !a.starts_with("--")) else {
-        eprintln!("usage: ulog_decode FILE [--repeat N] [--mem] [--digest]");
+        eprintln!(
+            "usage: ulog_decode FILE [--repeat N] [--mem] [--digest] [--floor BYTES [VECTORS]]"
+        );
         return ExitCode::from(2);
     };
+    if let Some(i) = args.iter().position(|a| a == "--floor") {
+        return match args.get(i + 1).and_then(|n| n.parse::<usize>().ok()) {
+            Some(bytes) => floor(bytes, args.get(i + 2).and_then(|n| n.parse().ok())),
+            None => {
+                eprintln!("--floor needs a byte count");
+                ExitCode::from(2)
+            }
+        };
+    }
     let repeat: usize = args
         .iter()
         .position(|a| a == "--repeat")
@@ -112,6 +124,32 @@ fn output_bytes(log: &FlightLog) -> usize {
         .map(|(_, c)| c.time.len())
         .sum();
     8 * (values + times)
+}
+
+/// Allocates and writes `bytes` of f64 in `vectors` vectors (default 286: the channels and
+/// time vectors of `sample.ulg`'s data repeated into 100 MB), each at its final length as the
+/// decoder allocates its columns, and prints the time: the cost of the output alone in a
+/// process whose memory is fresh from the kernel.
+fn floor(bytes: usize, vectors: Option<usize>) -> ExitCode {
+    let vectors = vectors.unwrap_or(286).max(1);
+    let len = bytes / 8 / vectors;
+    let cpu_start = cpu_ns();
+    let start = Instant::now();
+    let out: Vec<Vec<f64>> = (0..vectors)
+        .map(|k| (0..len).map(|i| (i + k) as f64).collect())
+        .collect();
+    let seconds = start.elapsed().as_secs_f64();
+    let cpu = cpu_start
+        .zip(cpu_ns())
+        .map(|(a, b)| b.saturating_sub(a) as f64 / 1e9);
+    let written: usize = out.iter().map(|v| 8 * v.len()).sum();
+    print!("floor_bytes={written} vectors={vectors} decode_seconds_median={seconds:.6}");
+    if let Some(c) = cpu {
+        print!(" cpu_seconds_mean={c:.6}");
+    }
+    println!();
+    std::hint::black_box(&out);
+    ExitCode::SUCCESS
 }
 
 /// Nanoseconds this thread has run on a CPU, if the kernel reports it.
