@@ -62,80 +62,70 @@
 //! the byte level (delimiters found eight bytes at a time), and shared; channel names are
 //! built once while flattening. Info values and parameters are gathered in a buffer and the
 //! maps built in bulk (PX4 writes parameters sorted, so one insert each cost a walk down the
-//! tree). Nothing is allocated per sample or hashed per message.
+//! tree). Nothing is allocated per sample or hashed per message. Bytes already in memory
+//! ([`decode_bytes`], [`Decoder::decode_bytes`], which the registry and the server use for a
+//! stored log) are parsed in place; a reader goes through a read window of at most 256 KiB.
 //!
 //! Most of the cost is the output itself. The channels of one topic instance share one time
 //! vector ([`sysid_core::Times`]), so `sample.ulg` (4.05 MB) decodes to 7.1 MB and a 100 MB
-//! log to 178 MB: 1.8 bytes out per byte in (3.3 before the time vector was shared), where
-//! pyulog keeps the raw records (about 1x). With glibc's malloc a log gets much of that memory
-//! fresh from the kernel, and on this machine (a VM: a page fault costs 1.5-2.5 us, with
-//! memory-cgroup accounting) the page faults cost about as much as the decoding. So the `sysid`
-//! and `sysid-server` binaries use mimalloc as their global allocator, which reuses freed memory
-//! (as do the `ulog_decode` example and the criterion bench, so they measure what users run).
-//! It is built with `no_thp`: with transparent huge pages (`madvise` mode here) a 100 MB decode
-//! took 0.11 s or 0.6-0.8 s from run to run (the kernel clearing fresh 2 MiB pages, 88% of the
-//! slow runs), against a steady 0.16-0.17 s with 4 KiB pages and with glibc. The
-//! `ulog_output_floor` bench (allocate and write the same vectors, decode nothing) bounds the
-//! throughput from above.
+//! log to 178 MB: 1.8 bytes out per byte in, where pyulog keeps the raw records (about 1x).
+//! On this machine (a VM: a page fault costs 1.5-2.5 us) memory fresh from the kernel costs
+//! about as much as the decoding, so the `sysid` and `sysid-server` binaries use mimalloc as
+//! their global allocator, which reuses freed memory (as do the `ulog_decode` example and the
+//! criterion bench, so they measure what users run). It is built with `no_thp`: with
+//! transparent huge pages (`madvise` mode here) a 100 MB decode took 0.11 s or 0.6-0.8 s from
+//! run to run (the kernel clearing fresh 2 MiB pages), against a steady 0.16-0.17 s with
+//! 4 KiB pages.
 //!
-//! `ROUNDS=3 CRITERION=0 bench/ulog_vs_pyulog.sh` (2026-12-13 12:58, commit `9891090`, 2
-//! shared cores, load average 2.0-2.5 with another engineer's bench running): CPU time per
-//! decode streaming the file from disk as `sysid` does, at least 100 MB per process, median of
-//! 3 interleaved rounds, against `pyulog.ULog(path)` (1.3.0, best of 3 in one process, CPU
-//! time). The "b860215" column is the same script before the fixed costs below were cut (5
-//! rounds, load 1.6-2.6); the "glibc" column the script on commit `d67de95`, before mimalloc
-//! (ratio with glibc's defaults / with
-//! `GLIBC_TUNABLES=glibc.malloc.trim_threshold=2000000000:glibc.malloc.mmap_threshold=2000000000`,
-//! which keeps freed memory).
+//! `ROUNDS=5 bench/ulog_vs_pyulog.sh` (2026-12-13 14:28 UTC, commit `877c691`, 2 cores, load
+//! average 0.43 at the start and 1.01 at the end, nothing else running), against
+//! `pyulog.ULog(path)` (1.3.0) measured in the same run:
 //!
-//! | log | MB | MB/s | pyulog MB/s | ratio | b860215 | glibc | peak RSS |
+//! | log | MB | from memory: MB/s | ratio | from disk: MB/s (CPU) | ratio | pyulog MB/s | peak RSS |
 //! |---|---|---|---|---|---|---|---|
-//! | sample.ulg | 4.05 | 886 | 47.9 | 25.2x | 28.7x | 18.9x / 29.7x | 14.6 MB |
-//! | sample_appended_multiple.ulg | 0.49 | 720 | 37.3 | 27.3x | 21.0x | 16.6x / 13.3x | 4.7 MB |
-//! | sample_log_small.ulg | 0.92 | 1005 | 39.2 | 26.7x | 21.6x | 14.8x / 18.6x | 5.7 MB |
-//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1011 | 50.2 | 20.6x | 20.4x | 13.2x / 16.1x | 9.2 MB |
-//! | sample_px4_events.ulg | 1.56 | 719 | 37.1 | 23.6x | 24.8x | 18.0x / 22.7x | 7.7 MB |
-//! | sample.ulg's data x25 (one log) | 100.47 | 414 | 46.7 | 8.9x | 9.7x | 8.5x | 274 MB |
+//! | sample.ulg | 4.05 | 2216 | 40.4x | 1367 | 28.9x | 54.8 | 14.5 MB |
+//! | sample_appended_multiple.ulg | 0.49 | 1614 | 35.4x | 1291 | 28.2x | 45.6 | 4.8 MB |
+//! | sample_log_small.ulg | 0.92 | 1657 | 36.1x | 1142 | 23.7x | 45.9 | 5.7 MB |
+//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1579 | 26.3x | 1090 | 18.0x | 60.0 | 9.1 MB |
+//! | sample_px4_events.ulg | 1.56 | 1416 | 33.0x | 1024 | 24.0x | 42.9 | 7.7 MB |
+//! | sample.ulg's data x25 (one log, fresh process) | 100.47 | | | 572 | 10.9x | 56.4 | 274 MB |
 //!
-//! The load made this run noisy (MB/s and ratios are medians taken separately, so they do not
-//! divide; a run 8 minutes earlier gave 17.9x, 25.0x, 23.8x, 20.9x, 25.5x and 9.4x, its
-//! `sample.ulg` figure pulled down by a few slow decodes). The fairer comparison is an A/B of
-//! the example built on `52ed6b8` and on `9891090`, alternated 5 times on the same machine
-//! (`--repeat 300`, least CPU time per decode of the 5): `sample_appended_multiple.ulg`
-//! 551 -> 423 us (1.30x), `sample_log_small.ulg` 928 -> 810 us (1.15x),
-//! `sample_logging_tagged_and_default_params.ulg` 1547 -> 1432 us (1.08x),
-//! `sample_px4_events.ulg` 1369 -> 1293 us (1.06x), `sample.ulg` 2456 -> 2505 us (unchanged
-//! within the noise: its time is the columns). From memory (criterion, one process decoding at
-//! least 100 MB per iteration, wall clock, against pyulog's wall-clock rate in the earlier run)
-//! the ratios were 35.1x (`sample.ulg`), 27.5x, 26.9x, 23.9x and 27.0x (33.2x, 23.0x, 25.2x,
-//! 22.7x and 26.5x on `b860215`), and the output floor 226x. In a 5-round A/B of the example
-//! built with glibc's malloc and with mimalloc, interleaved on the same machine, mimalloc was
-//! 1.23-1.52x faster on the five logs and 1.07x on the 100 MB log. The small logs vary by about
-//! 20% from run to run (pyulog too: 37.3-51.6 MB/s from run to run).
+//! - **From memory** is the criterion bench (`benches/decode.rs`): one process decoding the
+//!   file at least 100 MB worth per iteration, median of 10, wall clock, against pyulog's
+//!   wall-clock rate. This is the measure issue 3 sets (25x): met on all five logs.
+//! - **From disk** is the `ulog_decode` example streaming the file through a 64 KiB
+//!   `BufReader` as `sysid` does, at least 100 MB per process, CPU time, median of 5
+//!   interleaved rounds. It is noisier: the same binary run again in the same rounds gave
+//!   29.0x, 26.7x, 26.7x, 21.0x and 24.4x, and the previous run of the script 29.3x, 27.5x,
+//!   27.9x, 23.2x and 28.7x.
+//! - **The 100 MB log in a fresh process** is bound by the output: allocating and writing its
+//!   178 MB of f64 vectors alone, nothing read or decoded (`ulog_decode --floor`), took 76 ms
+//!   of CPU, so pyulog / floor = 26.1x is the most any decoder returning f64 channels can reach
+//!   there on this machine. The decode takes about 2.3 times the floor: the raw records are
+//!   another 100 MB of fresh memory. The only way past this is typed columns (f32 channels as
+//!   f32) in [`sysid_core::Channel`], a change to the core contract.
 //!
-//! Peak RSS is the whole `ulog_decode` example process (about 2 MB with no log; mimalloc adds
-//! 1-3 MB on the small logs). On the 100 MB log it is 2.7x the file (as with glibc), of which
-//! the returned channels are 1.8x (178 MB); pyulog needs 94 MB above its import there.
+//! Peak RSS is the whole example process (about 2 MB with no log). On the 100 MB log it is
+//! 2.7x the file, of which the returned channels are 1.8x (178 MB); pyulog needs 94 MB above
+//! its import there.
 //!
-//! So the goal of issue 3, 25x pyulog, is met from disk by CPU time on `sample.ulg`,
-//! `sample_appended_multiple.ulg` and `sample_log_small.ulg` in this run and from memory on
-//! all five logs but `sample_logging_tagged_and_default_params.ulg` (23.9x); it is missed by
-//! up to a fifth on that log and `sample_px4_events.ulg` from disk, and by 2.8x on the 100 MB
-//! log in a fresh process. What is left there: in a fresh process the 100 MB log's 66 k page
-//! faults are about 60% of its CPU time (`perf stat`: 0.09-0.13 of 0.15-0.17 s in the kernel;
-//! huge pages would cut the faults but are erratic here, above). On the small logs (`perf` on
-//! 3000 decodes of `sample_appended_multiple.ulg` after the changes): cutting records into
-//! columns 17% (the output), the read loop with the data messages 12%, copying records
-//! (`memmove`) 10%,
-//! reading the file in the kernel 11%, parsing definitions 7% (was 10-13%), allocation about
-//! 10%, UTF-8 checks 4%, the info and parameter maps under 2% (was about 12%).
-//! Converting each topic's records to columns a block at a time during the pass (no raw
-//! records kept, columns grown by doubling) was tried: it removed a quarter of the page
-//! faults on the 100 MB log but was slower on every repeated decode (reallocation copies,
-//! glibc's dynamic mmap threshold), so the records stay. Also tried and dropped: parsing a
-//! definition in one byte-by-byte pass with a state per field (slower than the slice splits it
-//! replaced: a branch per byte), and growing the read window into a new buffer that takes only
-//! the unread bytes (no difference beyond the noise).
+//! Where the time goes on the small logs (`perf`, from memory, on
+//! `sample_logging_tagged_and_default_params.ulg`): cutting records into columns 38% (the
+//! output: about 3 cycles a value, bound by writing 3.7 MB of fresh cache lines), copying
+//! records 11-13%, allocation about 10% (one vector per channel: this log has 2181), the read
+//! loop with the data messages 10%, parsing and flattening definitions 7%.
+//!
+//! Tried and dropped:
+//! - keeping only the offsets of the records when the input is in memory (no copy): slower on
+//!   three of the five logs and by 40% on the 100 MB log, because the records of one topic lie
+//!   scattered over the file, so cutting them into columns missed the cache at every record;
+//! - converting each topic's records to columns a block at a time during the pass (no raw
+//!   records kept, columns grown by doubling): a quarter fewer page faults on the 100 MB log,
+//!   but slower on every repeated decode (reallocation copies);
+//! - reading a file whole and decoding it in place instead of streaming it: no faster beyond
+//!   the noise on the small logs, slower on the 100 MB log (another 100 MB of fresh memory);
+//! - parsing a definition in one byte-by-byte pass with a state per field (slower than the
+//!   slice splits it replaced: a branch per byte).
 //!
 //! # Why not the `px4-ulog` crate
 //!
