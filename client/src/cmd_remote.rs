@@ -101,51 +101,8 @@ pub struct IdentifyArgs {
     conn: Conn,
     /// The stored log's id (as `sysid upload` printed it).
     log_id: String,
-    /// Estimator id: arx, armax, lse, cia, freq (see `sysid estimators`).
-    #[arg(long)]
-    method: String,
-    /// Input channel or expression such as `0.25*RCOU/Ch2 - 0.25*RCOU/Ch1` (repeat for several).
-    #[arg(long = "input", required = true)]
-    inputs: Vec<String>,
-    /// Output channel or expression.
-    #[arg(long)]
-    output: String,
-    /// Estimator parameter KEY=VALUE (repeatable), e.g. --param na=2.
-    #[arg(long = "param")]
-    params: Vec<String>,
-    /// Estimation window start (s).
-    #[arg(long, allow_negative_numbers = true)]
-    start: Option<f64>,
-    /// Estimation window end (s).
-    #[arg(long, allow_negative_numbers = true)]
-    end: Option<f64>,
-    /// Validation window start (s).
-    #[arg(long, allow_negative_numbers = true)]
-    validate_start: Option<f64>,
-    /// Validation window end (s).
-    #[arg(long, allow_negative_numbers = true)]
-    validate_end: Option<f64>,
-    /// Fit only the longest segment flown in this flight mode (e.g. ALT_HOLD, POSCTL).
-    #[arg(long)]
-    mode: Option<String>,
-    /// Split at gaps and fit the pieces as separate segments instead of refusing the window.
-    #[arg(long)]
-    split_gaps: bool,
-    /// Grid period (s); default the output channel's median period.
-    #[arg(long, allow_negative_numbers = true)]
-    ts: Option<f64>,
-    /// Trend removed before fitting [default: none, as `sysid fit`].
-    #[arg(long, value_parser = ["none", "mean", "linear"])]
-    detrend: Option<String>,
-    /// How inputs are carried onto the grid [default: zoh].
-    #[arg(long, value_parser = ["linear", "zoh"])]
-    input_interp: Option<String>,
-    /// How the output is carried onto the grid [default: linear].
-    #[arg(long, value_parser = ["linear", "zoh"])]
-    output_interp: Option<String>,
-    /// Seed for estimators with random starts.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    spec: crate::dataset_args::FitSpecArgs,
     /// Model name, e.g. roll (each new model of a vehicle and name gets the next version).
     #[arg(long)]
     name: String,
@@ -781,33 +738,11 @@ fn plural(n: usize) -> &'static str {
 // identify and jobs
 
 fn submit_request(a: &IdentifyArgs) -> Result<pb::SubmitJobRequest> {
-    let params = sysid_core::RawParams::parse_pairs(&a.params)?;
-    let window = (a.start.is_some() || a.end.is_some()).then_some(pb::Window {
-        start: a.start,
-        end: a.end,
-    });
-    let validation =
-        (a.validate_start.is_some() || a.validate_end.is_some()).then_some(pb::Window {
-            start: a.validate_start,
-            end: a.validate_end,
-        });
     Ok(pb::SubmitJobRequest {
         log_id: a.log_id.clone(),
-        estimator: a.method.clone(),
-        params: params.0.into_iter().collect(),
-        inputs: a.inputs.clone(),
-        output: a.output.clone(),
-        window,
-        validation,
-        sample_time: a.ts,
         vehicle: a.vehicle.clone().unwrap_or_default(),
         name: a.name.clone(),
-        mode: a.mode.clone().unwrap_or_default(),
-        seed: a.seed,
-        split_gaps: a.split_gaps,
-        input_interp: a.input_interp.clone(),
-        output_interp: a.output_interp.clone(),
-        detrend: a.detrend.clone(),
+        ..a.spec.job_request()?
     })
 }
 

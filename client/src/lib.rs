@@ -8,6 +8,7 @@
 
 pub mod cmd_remote;
 pub mod config_file;
+pub mod dataset_args;
 pub mod remote;
 pub mod render;
 pub mod tables;

@@ -9,8 +9,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
-use sysid_core::{DatasetSpec, DecodeOptions, Detrend, FitContext, Interp, RawParams, Window};
-use sysid_plugins::FitRequest;
+use sysid_core::{DecodeOptions, FitContext};
 
 // mimalloc (`no_thp`, see Cargo.toml) instead of glibc's malloc: the PX4 logs decode 1.2-1.5x
 // faster (bench/ulog_vs_pyulog.sh), mostly because freed memory is reused, not faulted in anew.
@@ -104,79 +103,12 @@ struct ConvertArgs {
     json: bool,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum DetrendArg {
-    None,
-    Mean,
-    Linear,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum InterpArg {
-    Linear,
-    Zoh,
-}
-
-impl From<InterpArg> for Interp {
-    fn from(v: InterpArg) -> Self {
-        match v {
-            InterpArg::Linear => Interp::Linear,
-            InterpArg::Zoh => Interp::Zoh,
-        }
-    }
-}
-
 #[derive(Args)]
 struct FitArgs {
     #[command(flatten)]
     file: FileArgs,
-    /// Estimator id: arx, armax, lse (see `sysid estimators`).
-    #[arg(long)]
-    method: String,
-    /// Input channel or expression such as `0.25*RCOU/Ch2 - 0.25*RCOU/Ch1` (repeat for several).
-    #[arg(long = "input", required = true)]
-    inputs: Vec<String>,
-    /// Output channel or expression.
-    #[arg(long)]
-    output: String,
-    /// Estimator parameter KEY=VALUE (repeatable), e.g. --param na=2.
-    #[arg(long = "param")]
-    params: Vec<String>,
-    /// Estimation window start (s).
-    #[arg(long, allow_negative_numbers = true)]
-    start: Option<f64>,
-    /// Estimation window end (s).
-    #[arg(long, allow_negative_numbers = true)]
-    end: Option<f64>,
-    /// Validation window start (s).
-    #[arg(long, allow_negative_numbers = true)]
-    validate_start: Option<f64>,
-    /// Validation window end (s).
-    #[arg(long, allow_negative_numbers = true)]
-    validate_end: Option<f64>,
-    /// Fit only the longest segment flown in this flight mode (e.g. ALT_HOLD, POSCTL).
-    #[arg(long)]
-    mode: Option<String>,
-    /// Split at gaps longer than a few sample periods and fit the pieces as separate segments
-    /// (each with its own initial conditions and detrending) instead of refusing the window.
-    #[arg(long)]
-    split_gaps: bool,
-    /// Grid period (s); default the output channel's median period. Also the sample time of a
-    /// file without a time column.
-    #[arg(long, allow_negative_numbers = true)]
-    ts: Option<f64>,
-    /// Trend removed before fitting.
-    #[arg(long, value_enum, default_value = "none")]
-    detrend: DetrendArg,
-    /// How inputs are carried onto the grid.
-    #[arg(long, value_enum, default_value = "zoh")]
-    input_interp: InterpArg,
-    /// How the output is carried onto the grid.
-    #[arg(long, value_enum, default_value = "linear")]
-    output_interp: InterpArg,
-    /// Seed for estimators with random starts.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    spec: sysid_client::dataset_args::FitSpecArgs,
     #[command(flatten)]
     plot: sysid_client::cmd_remote::PlotArgs,
     /// Print the report as JSON.
@@ -225,32 +157,9 @@ fn channels(args: &ChannelsArgs) -> Result<()> {
 }
 
 fn fit(args: &FitArgs) -> Result<()> {
-    let log = load(&args.file, args.ts)?;
-    let params = RawParams::parse_pairs(&args.params)?;
-    let mut spec = DatasetSpec::new(args.inputs.clone(), args.output.clone());
-    spec.window = Window {
-        start: args.start,
-        end: args.end,
-    };
-    spec.sample_time = args.ts;
-    spec.detrend = match args.detrend {
-        DetrendArg::None => Detrend::None,
-        DetrendArg::Mean => Detrend::Mean,
-        DetrendArg::Linear => Detrend::Linear,
-    };
-    spec.input_interp = args.input_interp.into();
-    spec.output_interp = args.output_interp.into();
-    spec.split_gaps = args.split_gaps;
-    let validation = (args.validate_start.is_some() || args.validate_end.is_some())
-        .then_some((args.validate_start, args.validate_end));
-    let req = FitRequest {
-        method: args.method.clone(),
-        params,
-        spec,
-        validation,
-        mode: args.mode.clone(),
-    };
-    let ctx = FitContext::with_seed(args.seed);
+    let log = load(&args.file, args.spec.sample_time())?;
+    let req = args.spec.fit_request()?;
+    let ctx = FitContext::with_seed(args.spec.seed());
     let report = sysid_plugins::fit(&log, &req, &ctx)?;
     // The plot first: a report without the series asked for fails before anything is printed.
     sysid_client::cmd_remote::write_plot(&report, &args.plot)?;

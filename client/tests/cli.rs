@@ -636,3 +636,85 @@ fn fit_writes_the_asked_plot_and_refuses_a_plot_the_model_has_no_series_for() {
     ]);
     assert!(e.contains("trajectories") && e.contains("cia"), "{e}");
 }
+
+/// The flags `fit` and `identify` share (one clap struct, `sysid_client::dataset_args`).
+const SHARED_FIT_FLAGS: [&str; 15] = [
+    "--method",
+    "--input",
+    "--output",
+    "--param",
+    "--start",
+    "--end",
+    "--validate-start",
+    "--validate-end",
+    "--mode",
+    "--split-gaps",
+    "--ts",
+    "--detrend",
+    "--input-interp",
+    "--output-interp",
+    "--seed",
+];
+
+/// The help entry of `flag` in a `--help` text: its line and the description line under it.
+fn help_entry(help: &str, flag: &str) -> Option<String> {
+    let lines: Vec<&str> = help.lines().collect();
+    let i = lines.iter().position(|l| {
+        let l = l.trim_start();
+        l == flag || l.starts_with(&format!("{flag} <"))
+    })?;
+    Some(format!("{}\n{}", lines[i].trim(), lines.get(i + 1)?.trim()))
+}
+
+#[test]
+fn fit_and_identify_list_the_same_shared_flags_and_refuse_a_capitalised_detrend() {
+    let help = |cmd: &str| {
+        let out = sysid(&[cmd, "--help"]);
+        assert!(out.status.success(), "sysid {cmd} --help failed");
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let (fit, identify) = (help("fit"), help("identify"));
+    for flag in SHARED_FIT_FLAGS {
+        let f = help_entry(&fit, flag).unwrap_or_else(|| panic!("fit --help lacks {flag}: {fit}"));
+        let i = help_entry(&identify, flag)
+            .unwrap_or_else(|| panic!("identify --help lacks {flag}: {identify}"));
+        assert_eq!(f, i, "{flag} is described differently by fit and identify");
+    }
+    for (flag, default) in [
+        ("--detrend", "[default: none]"),
+        ("--input-interp", "[default: zoh]"),
+        ("--output-interp", "[default: linear]"),
+        ("--seed", "[default: 0]"),
+    ] {
+        let entry = help_entry(&fit, flag).unwrap();
+        assert!(entry.contains(default), "{flag}: {entry}");
+    }
+
+    let common = ["--method", "arx", "--input", "u", "--output", "y"];
+    let bad = ["--detrend", "Mean"];
+    let fit_args: Vec<&str> = [&["fit", "log.csv"][..], &common, &bad].concat();
+    let identify_args: Vec<&str> = [
+        &[
+            "identify",
+            "LOG",
+            "--name",
+            "roll",
+            "--server",
+            "http://127.0.0.1:1",
+        ][..],
+        &common,
+        &bad,
+    ]
+    .concat();
+    for args in [fit_args, identify_args] {
+        let out = sysid(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(out.stdout.is_empty(), "{args:?}");
+        assert!(
+            stderr.contains("invalid value 'Mean' for '--detrend"),
+            "{args:?}: {stderr}"
+        );
+        assert!(stderr.contains("none, mean, linear"), "{args:?}: {stderr}");
+    }
+}
