@@ -19,9 +19,11 @@
 //! Other processes sharing the database (a second server on the same data directory) are seen
 //! within [`TTL`]: every entry expires that long after it was read.
 
+use std::borrow::Borrow;
 use std::collections::HashMap;
-use std::sync::Mutex;
+use std::hash::{Hash, Hasher};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use crate::auth::Principal;
@@ -33,13 +35,75 @@ pub const TTL: Duration = Duration::from_secs(1);
 const MAX_ENTRIES: usize = 10_000;
 
 /// Key of a latest-model entry: fleet id, vehicle name, model name.
-type LatestKey = (i64, String, String);
+struct LatestKey {
+    fleet_id: i64,
+    vehicle: String,
+    name: String,
+}
+
+/// The key as borrowed parts, so that a lookup hashes and compares (fleet, &str, &str) without
+/// building two `String`s on every GetLatestModel. The map is keyed by [`LatestKey`], which
+/// borrows as this trait object; both sides hash and compare through [`KeyParts::parts`], so
+/// they agree as `Borrow` requires.
+trait KeyParts {
+    fn parts(&self) -> (i64, &str, &str);
+}
+
+impl KeyParts for LatestKey {
+    fn parts(&self) -> (i64, &str, &str) {
+        (self.fleet_id, &self.vehicle, &self.name)
+    }
+}
+
+impl KeyParts for (i64, &str, &str) {
+    fn parts(&self) -> (i64, &str, &str) {
+        *self
+    }
+}
+
+impl<'a> Borrow<dyn KeyParts + 'a> for LatestKey {
+    fn borrow(&self) -> &(dyn KeyParts + 'a) {
+        self
+    }
+}
+
+impl Hash for dyn KeyParts + '_ {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        self.parts().hash(state);
+    }
+}
+
+impl PartialEq for dyn KeyParts + '_ {
+    fn eq(&self, other: &Self) -> bool {
+        self.parts() == other.parts()
+    }
+}
+
+impl Eq for dyn KeyParts + '_ {}
+
+impl Hash for LatestKey {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        self.parts().hash(state);
+    }
+}
+
+impl PartialEq for LatestKey {
+    fn eq(&self, other: &Self) -> bool {
+        self.parts() == other.parts()
+    }
+}
+
+impl Eq for LatestKey {}
+
+/// A latest-model entry: the model id (shared, so a hit copies no string), the generation it
+/// was read under and when.
+type Latest = (Arc<str>, u64, Instant);
 
 /// See the module documentation.
 #[derive(Default)]
 pub struct Memo {
     tokens: Mutex<HashMap<Vec<u8>, (Principal, Instant)>>,
-    latest: Mutex<HashMap<LatestKey, (String, u64, Instant)>>,
+    latest: Mutex<HashMap<LatestKey, Latest>>,
     /// Moves at every commit start and finish.
     generation: AtomicU64,
     /// Model commits in flight.
@@ -82,11 +146,11 @@ impl Memo {
 
     /// The latest model id of (fleet, vehicle, name), when remembered under the current
     /// generation less than [`TTL`] ago and no commit is in flight.
-    pub fn latest(&self, fleet_id: i64, vehicle: &str, name: &str) -> Option<String> {
+    pub fn latest(&self, fleet_id: i64, vehicle: &str, name: &str) -> Option<Arc<str>> {
         let current = self.read_generation()?;
         let map = self.latest.lock().ok()?;
-        let (id, g, at) = map.get(&(fleet_id, vehicle.to_string(), name.to_string()))?;
-        (*g == current && at.elapsed() < TTL).then(|| id.clone())
+        let (id, g, at) = map.get(&(fleet_id, vehicle, name) as &dyn KeyParts)?;
+        (*g == current && at.elapsed() < TTL).then(|| Arc::clone(id))
     }
 
     /// Remembers `model_id` as the latest of (fleet, vehicle, name), read from the database
@@ -110,10 +174,12 @@ impl Memo {
         if map.len() >= MAX_ENTRIES {
             map.clear();
         }
-        map.insert(
-            (fleet_id, vehicle.to_string(), name.to_string()),
-            (model_id.to_string(), generation, Instant::now()),
-        );
+        let key = LatestKey {
+            fleet_id,
+            vehicle: vehicle.to_string(),
+            name: name.to_string(),
+        };
+        map.insert(key, (Arc::from(model_id), generation, Instant::now()));
     }
 
     /// Call before a transaction that may write a model.
@@ -163,6 +229,10 @@ mod tests {
         assert_eq!(m.latest(1, "q1", "roll").as_deref(), Some("m1"));
         assert!(m.latest(2, "q1", "roll").is_none(), "another fleet");
         assert!(m.latest(1, "q1", "pitch").is_none());
+        assert!(
+            m.latest(1, "q1r", "oll").is_none(),
+            "the parts are compared apart"
+        );
 
         m.commit_started();
         assert!(

@@ -19,7 +19,10 @@ const BUDGET_BYTES: usize = 64 << 20;
 
 struct Cache {
     budget: usize,
-    by_id: HashMap<(String, bool), Arc<pb::Model>>,
+    /// `by_id[series as usize]`: one map a form, so a lookup takes the id as `&str`
+    /// (a `(String, bool)` key would build a `String` on every GetLatestModel).
+    by_id: [HashMap<String, Arc<pb::Model>>; 2],
+    /// Insertion order of (id, series), oldest first.
     order: VecDeque<(String, bool)>,
     bytes: usize,
 }
@@ -32,33 +35,32 @@ impl Cache {
     fn new(budget: usize) -> Cache {
         Cache {
             budget,
-            by_id: HashMap::new(),
+            by_id: [HashMap::new(), HashMap::new()],
             order: VecDeque::new(),
             bytes: 0,
         }
     }
 
     fn get(&self, id: &str, series: bool) -> Option<Arc<pb::Model>> {
-        self.by_id.get(&(id.to_string(), series)).cloned()
+        self.by_id[usize::from(series)].get(id).cloned()
     }
 
     fn put(&mut self, model: Arc<pb::Model>, series: bool) {
         let n = size(&model);
-        let key = (model.model_id.clone(), series);
-        if n > self.budget || self.by_id.contains_key(&key) {
+        if n > self.budget || self.by_id[usize::from(series)].contains_key(&model.model_id) {
             return;
         }
         while self.bytes + n > self.budget {
-            let Some(old) = self.order.pop_front() else {
+            let Some((old, old_series)) = self.order.pop_front() else {
                 break;
             };
-            if let Some(m) = self.by_id.remove(&old) {
+            if let Some(m) = self.by_id[usize::from(old_series)].remove(&old) {
                 self.bytes -= size(&m);
             }
         }
         self.bytes += n;
-        self.order.push_back(key.clone());
-        self.by_id.insert(key, model);
+        self.order.push_back((model.model_id.clone(), series));
+        self.by_id[usize::from(series)].insert(model.model_id.clone(), model);
     }
 }
 
