@@ -2,10 +2,14 @@
 //! channels, values and metadata.
 #![allow(clippy::unwrap_used)]
 
+#[path = "../../../tests/support/strictly_increasing.rs"]
+mod times;
+
 use std::path::{Path, PathBuf};
 
-use sysid_core::{Channel, DecodeOptions, FlightLog};
+use sysid_core::{DecodeOptions, FlightLog};
 use sysid_plugins::{McapEncoding, convert_to_mcap, decode_file};
+use times::strictly_increasing;
 
 fn shared(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -13,30 +17,14 @@ fn shared(rel: &str) -> PathBuf {
         .join(rel)
 }
 
-/// The MCAP decoder keeps channel times strictly increasing: of samples that repeat a time
-/// stamp (log171's UBX3 does, and the DataFlash decoder warns about it) only the first comes
-/// back. Everything else must survive bit for bit.
-fn without_repeated_times(c: &Channel) -> Channel {
-    let mut time: Vec<f64> = Vec::new();
-    let mut values = Vec::new();
-    for (t, v) in c.time.iter().zip(&c.values) {
-        if time.last().is_none_or(|last| t > last) {
-            time.push(*t);
-            values.push(*v);
-        }
-    }
-    Channel {
-        time: time.into(),
-        values,
-        ..c.clone()
-    }
-}
-
 fn assert_same_channels(a: &FlightLog, b: &FlightLog) {
     assert_eq!(a.channels.len(), b.channels.len());
     for x in &a.channels {
         let y = b.channels.iter().find(|c| c.name == x.name).unwrap();
-        let x = &without_repeated_times(x);
+        // The MCAP decoder keeps channel times strictly increasing: of samples that repeat a
+        // time stamp (log171's UBX3 does, and the DataFlash decoder warns about it) only the
+        // first comes back. Everything else must survive bit for bit.
+        let x = &strictly_increasing(x);
         assert_eq!(x.values.len(), y.values.len(), "{}", x.name);
         for (v, w) in x.values.iter().zip(&y.values) {
             assert!(

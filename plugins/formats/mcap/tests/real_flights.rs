@@ -4,12 +4,15 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
+#[path = "../../../../tests/support/strictly_increasing.rs"]
+mod times;
 
 use std::io::Cursor;
 
 use common::decode;
-use sysid_core::{Channel, DecodeOptions, FlightLog};
+use sysid_core::{DecodeOptions, FlightLog};
 use sysid_format_mcap::{Encoding, write_mcap};
+use times::strictly_increasing;
 
 fn real_log(path: &str, decoder: Box<dyn sysid_core::Decoder>) -> FlightLog {
     let p = format!(
@@ -29,24 +32,6 @@ fn same(a: f64, b: f64, bits: bool) -> bool {
         a.to_bits() == b.to_bits()
     } else {
         a == b
-    }
-}
-
-/// The channel with samples that repeat the previous time stamp removed (the first kept), as
-/// the MCAP decoder delivers channels: strictly increasing times.
-fn strictly_increasing(c: &Channel) -> Channel {
-    let mut time: Vec<f64> = Vec::new();
-    let mut values = Vec::new();
-    for (t, v) in c.time.iter().zip(&c.values) {
-        if time.last().is_none_or(|l| t > l) {
-            time.push(*t);
-            values.push(*v);
-        }
-    }
-    Channel {
-        time: time.into(),
-        values,
-        ..c.clone()
     }
 }
 
