@@ -473,35 +473,17 @@ fn parse_cell(bytes: &[u8]) -> Option<(f64, usize)> {
 /// hands the cell to `fast_float2`: no digit, an exponent, more digits, or a larger `m`.
 #[inline]
 fn short_decimal(bytes: &[u8]) -> Option<(f64, usize)> {
-    let (negative, mut i) = match bytes.first() {
+    let (negative, int_start) = match bytes.first() {
         Some(b'-') => (true, 1),
         Some(b'+') => (false, 1),
         _ => (false, 0),
     };
-    let mut m = 0u64;
-    let int_start = i;
-    while let Some(&b) = bytes.get(i) {
-        let d = b.wrapping_sub(b'0');
-        if d > 9 {
-            break;
-        }
-        // Wrapping: more than 19 digits are refused below, whatever `m` became.
-        m = m.wrapping_mul(10).wrapping_add(u64::from(d));
-        i += 1;
-    }
+    let (mut m, mut i) = append_digits(bytes, int_start, 0);
     let mut digits = i - int_start;
     let mut decimals = 0;
     if bytes.get(i) == Some(&b'.') {
-        i += 1;
-        let frac_start = i;
-        while let Some(&b) = bytes.get(i) {
-            let d = b.wrapping_sub(b'0');
-            if d > 9 {
-                break;
-            }
-            m = m.wrapping_mul(10).wrapping_add(u64::from(d));
-            i += 1;
-        }
+        let frac_start = i + 1;
+        (m, i) = append_digits(bytes, frac_start, m);
         decimals = i - frac_start;
         digits += decimals;
     }
@@ -515,6 +497,24 @@ fn short_decimal(bytes: &[u8]) -> Option<(f64, usize)> {
     }
     let v = m as f64 / POW10[decimals];
     Some((if negative { -v } else { v }, i))
+}
+
+/// The ASCII digits of `bytes` from `i` on appended to `m` (`m * 10 + d` each), and the index
+/// of the first byte that is not a digit. Inlined always: it is the inner loop of
+/// [`short_decimal`], called twice (integer part, decimals), and must stay the plain loop it
+/// was written out as.
+#[inline(always)]
+fn append_digits(bytes: &[u8], mut i: usize, mut m: u64) -> (u64, usize) {
+    while let Some(&b) = bytes.get(i) {
+        let d = b.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        // Wrapping: more than 19 digits are refused by the caller, whatever `m` became.
+        m = m.wrapping_mul(10).wrapping_add(u64::from(d));
+        i += 1;
+    }
+    (m, i)
 }
 
 /// [`split::strip_trailing_sep`] on bytes: one trailing `sep` (and blanks after it) removed.
