@@ -14,9 +14,9 @@ use sysid_core::FlightLog;
 /// Decoded logs kept at most.
 const MAX_ENTRIES: usize = 4;
 
-/// Samples (time and value pairs, 16 bytes each) kept at most over all entries: 512 MiB.
-/// A log bigger than this is decoded on every use rather than evicting everything else.
-const MAX_SAMPLES: usize = 32 << 20;
+/// Bytes of decoded samples kept at most over all entries: 512 MiB. A log bigger than this is
+/// decoded on every use rather than evicting everything else.
+const MAX_BYTES: usize = 512 << 20;
 
 /// Cache key: blob directory, digest and decoder id.
 type Key = (PathBuf, String, String);
@@ -24,23 +24,37 @@ type Key = (PathBuf, String, String);
 struct Entry {
     key: Key,
     log: Arc<FlightLog>,
-    samples: usize,
+    bytes: usize,
 }
 
-/// A least-recently-used list of decoded logs, bounded in entries and in samples.
+/// Bytes the samples of `log` hold: 8 per value, and 8 per time of each time vector once,
+/// however many channels share it (the channels of one topic or message type share theirs).
+fn sample_bytes(log: &FlightLog) -> usize {
+    let mut times = std::collections::HashSet::new();
+    let mut n = 0usize;
+    for c in &log.channels {
+        n = n.saturating_add(c.values.len());
+        if times.insert(c.time.as_slice().as_ptr()) {
+            n = n.saturating_add(c.time.len());
+        }
+    }
+    n.saturating_mul(8)
+}
+
+/// A least-recently-used list of decoded logs, bounded in entries and in sample bytes.
 struct LogCache {
     /// Most recently used first.
     entries: Vec<Entry>,
     max_entries: usize,
-    max_samples: usize,
+    max_bytes: usize,
 }
 
 impl LogCache {
-    const fn new(max_entries: usize, max_samples: usize) -> Self {
+    const fn new(max_entries: usize, max_bytes: usize) -> Self {
         LogCache {
             entries: Vec::new(),
             max_entries,
-            max_samples,
+            max_bytes,
         }
     }
 
@@ -53,26 +67,19 @@ impl LogCache {
     }
 
     fn put(&mut self, k: Key, log: Arc<FlightLog>) {
-        let samples: usize = log.channels.iter().map(|c| c.len()).sum();
-        if samples > self.max_samples {
+        let bytes = sample_bytes(&log);
+        if bytes > self.max_bytes {
             return;
         }
         self.entries.retain(|e| e.key != k);
-        self.entries.insert(
-            0,
-            Entry {
-                key: k,
-                log,
-                samples,
-            },
-        );
+        self.entries.insert(0, Entry { key: k, log, bytes });
         let mut total = 0usize;
         let mut keep = 0usize;
         for e in &self.entries {
-            if keep == self.max_entries || total + e.samples > self.max_samples {
+            if keep == self.max_entries || total + e.bytes > self.max_bytes {
                 break;
             }
-            total += e.samples;
+            total += e.bytes;
             keep += 1;
         }
         self.entries.truncate(keep);
@@ -84,7 +91,7 @@ impl LogCache {
     }
 }
 
-static CACHE: Mutex<LogCache> = Mutex::new(LogCache::new(MAX_ENTRIES, MAX_SAMPLES));
+static CACHE: Mutex<LogCache> = Mutex::new(LogCache::new(MAX_ENTRIES, MAX_BYTES));
 
 type LockMap = HashMap<(PathBuf, String), Weak<tokio::sync::Mutex<()>>>;
 
@@ -138,22 +145,43 @@ mod tests {
     use super::*;
     use sysid_core::Channel;
 
-    fn log(samples: usize) -> Arc<FlightLog> {
+    /// A log of `channels` channels of `samples` samples each, sharing one time vector.
+    fn log_of(samples: usize, channels: usize) -> Arc<FlightLog> {
+        let time: sysid_core::Times = (0..samples).map(|i| i as f64).collect();
         Arc::new(FlightLog {
             format: "csv".into(),
-            channels: vec![Channel {
-                name: "x".into(),
-                unit: None,
-                time: (0..samples).map(|i| i as f64).collect(),
-                values: vec![0.0; samples],
-            }],
+            channels: (0..channels)
+                .map(|i| Channel {
+                    name: format!("x{i}"),
+                    unit: None,
+                    time: time.clone(),
+                    values: vec![0.0; samples],
+                })
+                .collect(),
             ..FlightLog::default()
         })
     }
 
+    fn log(samples: usize) -> Arc<FlightLog> {
+        log_of(samples, 1)
+    }
+
+    #[test]
+    fn a_shared_time_vector_counts_once_in_the_cache_budget() {
+        // 3 channels of 10 samples with one time vector: 30 values + 10 times.
+        assert_eq!(sample_bytes(&log_of(10, 3)), 8 * 40);
+        // The same channels each with a time vector of their own: 30 + 30.
+        let mut own = (*log_of(10, 3)).clone();
+        for c in &mut own.channels {
+            c.time = c.time.to_vec().into();
+        }
+        assert_eq!(sample_bytes(&own), 8 * 60);
+    }
+
     #[test]
     fn the_cache_keeps_the_most_recently_used_logs_within_its_bounds() {
-        let mut cache = LogCache::new(4, 10);
+        // Room for 10 samples of one channel: 160 bytes.
+        let mut cache = LogCache::new(4, 160);
         let d = Path::new("/blobs");
         let k = |s: &str| key(d, s, "csv");
         for i in 0..5 {
@@ -171,7 +199,7 @@ mod tests {
         assert!(cache.get(&key(Path::new("/other"), "1", "csv")).is_none());
         cache.evict(d, "1");
         assert!(cache.get(&k("1")).is_none());
-        // Samples bound: a 7-sample log leaves room for one 2-sample log only.
+        // Bytes bound: a 7-sample log (112 bytes) leaves room for one 2-sample log only.
         cache.put(k("big"), log(7));
         assert_eq!(cache.entries.len(), 2);
         // A log above the whole budget is not kept and evicts nothing.
