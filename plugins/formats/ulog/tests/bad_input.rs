@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{Writer, message_starts, read_log};
+use common::{Writer, XorShift, damaged, message_starts, read_log};
 use sysid_core::{Error, FlightLog};
 use sysid_format_ulog::decode_bytes;
 
@@ -322,36 +322,13 @@ fn appended_sections_drop_the_message_running_over_their_offset() {
 
 #[test]
 fn random_damage_never_panics() {
-    // A deterministic mutation loop over the head of a real log (the cargo-fuzz target in
-    // `fuzz/` does this at scale): flips, overwrites with extreme values, cuts and splices.
+    // A deterministic mutation loop over the head of a real log.
     let bytes = read_log("sample_logging_tagged_and_default_params.ulg");
     let head = &bytes[..120_000]; // data starts at byte 68164
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut rng = XorShift(0x9e37_79b9_7f4a_7c15);
     let mut decoded = 0;
     for _ in 0..300 {
-        let mut m = head.to_vec();
-        for _ in 0..1 + next() % 8 {
-            let at = (next() as usize) % m.len();
-            match next() % 4 {
-                0 => m[at] ^= 1 << (next() % 8),
-                1 => m[at] = [0, 0xff, 0x7f, 0x80][(next() % 4) as usize],
-                2 => m.truncate(at.max(1)),
-                _ => {
-                    let from = (next() as usize) % head.len();
-                    let len = ((next() % 64) as usize).min(head.len() - from);
-                    m.splice(at..at, head[from..from + len].iter().copied());
-                }
-            }
-            if m.is_empty() {
-                break;
-            }
-        }
+        let m = damaged(head, &mut rng);
         match decode_bytes(&m) {
             Ok(_) => decoded += 1,
             Err(Error::Decode { format, offset, .. }) => {

@@ -8,7 +8,7 @@ mod common;
 
 use std::io::Read;
 
-use common::{LOGS, Writer, read_log};
+use common::{LOGS, Writer, XorShift, damaged, read_log};
 use sysid_core::{DecodeOptions, Decoder, FlightLog, Result};
 use sysid_format_ulog::{UlogDecoder, decode_bytes};
 
@@ -97,23 +97,9 @@ fn a_cut_log_gives_the_same_warning_or_error_from_memory_and_from_a_reader() {
 fn random_damage_gives_the_same_result_from_memory_and_from_a_reader() {
     let bytes = read_log("sample_logging_tagged_and_default_params.ulg");
     let head = &bytes[..120_000];
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut rng = XorShift(0x2545_f491_4f6c_dd1d);
     for round in 0..60 {
-        let mut m = head.to_vec();
-        for _ in 0..1 + next() % 6 {
-            let at = (next() as usize) % m.len();
-            match next() % 3 {
-                0 => m[at] ^= 1 << (next() % 8),
-                1 => m[at] = [0, 0xff, 0x7f, 0x80][(next() % 4) as usize],
-                _ => m.truncate(at.max(1)),
-            }
-        }
+        let m = damaged(head, &mut rng);
         assert_same(
             &decode_bytes(&m),
             &streamed(&m, 3001),

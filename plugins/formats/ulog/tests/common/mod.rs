@@ -188,3 +188,38 @@ pub fn message_starts(bytes: &[u8]) -> Vec<usize> {
     }
     out
 }
+
+/// xorshift64: the deterministic random numbers of the damage loops.
+pub struct XorShift(pub u64);
+
+impl XorShift {
+    pub fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+}
+
+/// `head` with 1 to 8 random edits (the cargo-fuzz target in `fuzz/` does this at scale):
+/// bit flips, bytes set to extreme values, cuts, and splices of its own bytes.
+pub fn damaged(head: &[u8], rng: &mut XorShift) -> Vec<u8> {
+    let mut m = head.to_vec();
+    for _ in 0..1 + rng.next() % 8 {
+        let at = (rng.next() as usize) % m.len();
+        match rng.next() % 4 {
+            0 => m[at] ^= 1 << (rng.next() % 8),
+            1 => m[at] = [0, 0xff, 0x7f, 0x80][(rng.next() % 4) as usize],
+            2 => m.truncate(at.max(1)),
+            _ => {
+                let from = (rng.next() as usize) % head.len();
+                let len = ((rng.next() % 64) as usize).min(head.len() - from);
+                m.splice(at..at, head[from..from + len].iter().copied());
+            }
+        }
+        if m.is_empty() {
+            break;
+        }
+    }
+    m
+}
