@@ -170,3 +170,49 @@ fn the_decoder_sniffs_the_magic_and_reads_any_reader() {
         .unwrap();
     assert_eq!(slow, decode_bytes(&bytes).unwrap());
 }
+
+#[test]
+fn channels_come_in_subscription_order_whatever_the_size_of_each_topic() {
+    // Topics are cut into columns largest first (to reuse memory); the channels must still
+    // come in the order the log subscribed the topics, fields in definition order.
+    let mut w = Writer::new(0);
+    w.format("small:uint64_t timestamp;float a;float b;")
+        .format("big:uint64_t timestamp;double c;int16_t d;")
+        .format("mid:uint64_t timestamp;uint8_t e;")
+        .subscribe(0, 0, "small")
+        .subscribe(0, 1, "big")
+        .subscribe(0, 2, "mid")
+        .subscribe(1, 3, "small");
+    for k in 0..5000u64 {
+        w.data(
+            1,
+            &record(k, &[&(k as f64).to_le_bytes()[..], &[1, 0]].concat()),
+        );
+        if k % 10 == 0 {
+            w.data(2, &record(k, &[7]));
+        }
+        if k % 1000 == 0 {
+            w.data(0, &record(k, &[0; 8]));
+            w.data(3, &record(k, &[0; 8]));
+        }
+    }
+    let log = decode_bytes(&w.bytes).unwrap();
+    let names: Vec<&str> = log.channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "small[0]/a",
+            "small[0]/b",
+            "big[0]/c",
+            "big[0]/d",
+            "mid[0]/e",
+            "small[1]/a",
+            "small[1]/b"
+        ]
+    );
+    let lens: Vec<usize> = log.channels.iter().map(|c| c.len()).collect();
+    assert_eq!(lens, [5, 5, 5000, 5000, 500, 5, 5]);
+    let c = &log.channels[2];
+    assert_eq!(c.values[4321], 4321.0);
+    assert_eq!(c.time[4321], 4321e-6);
+}
