@@ -58,7 +58,9 @@
 //! One pass over the input: a data message costs a table look-up by message id and a copy of
 //! its record into its topic's chunk. At the end each topic is cut into f64 columns of their
 //! final size from L1-sized blocks of records (each record is read once, however many fields
-//! it has), and its records are freed before the next topic. Definitions are parsed once, at
+//! it has), and its records are freed before the next topic. Topics are cut largest first and
+//! their chunks grow to 4 MiB, so the records a topic frees hold the columns of the topics cut
+//! after it (the channels keep the log's order). Definitions are parsed once, at
 //! the byte level (delimiters found eight bytes at a time), and shared; channel names are
 //! built once while flattening. Info values and parameters are gathered in a buffer and the
 //! maps built in bulk (PX4 writes parameters sorted, so one insert each cost a walk down the
@@ -77,37 +79,39 @@
 //! run to run (the kernel clearing fresh 2 MiB pages), against a steady 0.16-0.17 s with
 //! 4 KiB pages.
 //!
-//! `ROUNDS=5 bench/ulog_vs_pyulog.sh` (2026-12-13 14:28 UTC, commit `877c691`, 2 cores, load
-//! average 0.43 at the start and 1.01 at the end, nothing else running), against
+//! `ROUNDS=5 bench/ulog_vs_pyulog.sh` (2026-12-13 14:52 UTC, commit `4498087`, 2 cores, load
+//! average 0.66 at the start and 1.04 at the end, nothing else running), against
 //! `pyulog.ULog(path)` (1.3.0) measured in the same run:
 //!
 //! | log | MB | from memory: MB/s | ratio | from disk: MB/s (CPU) | ratio | pyulog MB/s | peak RSS |
 //! |---|---|---|---|---|---|---|---|
-//! | sample.ulg | 4.05 | 2216 | 40.4x | 1367 | 28.9x | 54.8 | 14.5 MB |
-//! | sample_appended_multiple.ulg | 0.49 | 1614 | 35.4x | 1291 | 28.2x | 45.6 | 4.8 MB |
-//! | sample_log_small.ulg | 0.92 | 1657 | 36.1x | 1142 | 23.7x | 45.9 | 5.7 MB |
-//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1579 | 26.3x | 1090 | 18.0x | 60.0 | 9.1 MB |
-//! | sample_px4_events.ulg | 1.56 | 1416 | 33.0x | 1024 | 24.0x | 42.9 | 7.7 MB |
-//! | sample.ulg's data x25 (one log, fresh process) | 100.47 | | | 572 | 10.9x | 56.4 | 274 MB |
+//! | sample.ulg | 4.05 | 2177 | 40.7x | 1292 | 23.9x | 53.5 | 13.7 MB |
+//! | sample_appended_multiple.ulg | 0.49 | 1618 | 36.1x | 1091 | 23.7x | 44.8 | 4.6 MB |
+//! | sample_log_small.ulg | 0.92 | 1464 | 31.8x | 1151 | 24.8x | 46.0 | 5.8 MB |
+//! | sample_logging_tagged_and_default_params.ulg | 1.94 | 1644 | 27.8x | 1210 | 20.3x | 59.1 | 9.0 MB |
+//! | sample_px4_events.ulg | 1.56 | 1453 | 34.3x | 1053 | 25.2x | 42.4 | 7.8 MB |
+//! | sample.ulg's data x25 (one log, fresh process) | 100.47 | | | 617 | 11.2x | 55.0 | 209 MB |
 //!
 //! - **From memory** is the criterion bench (`benches/decode.rs`): one process decoding the
 //!   file at least 100 MB worth per iteration, median of 10, wall clock, against pyulog's
-//!   wall-clock rate. This is the measure issue 3 sets (25x): met on all five logs.
+//!   wall-clock rate. This is the measure issue 3 sets (25x): met on all five logs, in this
+//!   run and in the two before it on this session's commits (26.3x-40.4x and 26.6x-39.7x,
+//!   the lowest always `sample_logging_tagged_and_default_params.ulg`).
 //! - **From disk** is the `ulog_decode` example streaming the file through a 64 KiB
 //!   `BufReader` as `sysid` does, at least 100 MB per process, CPU time, median of 5
 //!   interleaved rounds. It is noisier: the same binary run again in the same rounds gave
-//!   29.0x, 26.7x, 26.7x, 21.0x and 24.4x, and the previous run of the script 29.3x, 27.5x,
-//!   27.9x, 23.2x and 28.7x.
+//!   25.3x, 18.4x, 24.8x, 20.9x and 24.6x, and the run before (commit `169a68d`) 30.4x, 23.6x,
+//!   23.0x, 20.2x and 27.1x. The read system calls are about 10% of it.
 //! - **The 100 MB log in a fresh process** is bound by the output: allocating and writing its
-//!   178 MB of f64 vectors alone, nothing read or decoded (`ulog_decode --floor`), took 76 ms
-//!   of CPU, so pyulog / floor = 26.1x is the most any decoder returning f64 channels can reach
-//!   there on this machine. The decode takes about 2.3 times the floor: the raw records are
-//!   another 100 MB of fresh memory. The only way past this is typed columns (f32 channels as
-//!   f32) in [`sysid_core::Channel`], a change to the core contract.
+//!   178 MB of f64 vectors alone, nothing read or decoded (`ulog_decode --floor`), took 78 ms
+//!   of CPU, so pyulog / floor = 23.8x (26.1x and 25.4x in the runs before) is the most any
+//!   decoder returning f64 channels can reach there on this machine. The decode takes about
+//!   2.1 times the floor. The only way past it is typed columns (f32 channels as f32) in
+//!   [`sysid_core::Channel`], a change to the core contract.
 //!
 //! Peak RSS is the whole example process (about 2 MB with no log). On the 100 MB log it is
-//! 2.7x the file, of which the returned channels are 1.8x (178 MB); pyulog needs 94 MB above
-//! its import there.
+//! 2.1x the file, of which the returned channels are 1.8x (178 MB; cutting topics in file
+//! order with 64 KiB chunks it was 2.7x); pyulog needs 94 MB above its import there.
 //!
 //! Where the time goes on the small logs (`perf`, from memory, on
 //! `sample_logging_tagged_and_default_params.ulg`): cutting records into columns 38% (the
