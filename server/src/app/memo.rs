@@ -19,9 +19,7 @@
 //! Other processes sharing the database (a second server on the same data directory) are seen
 //! within [`TTL`]: every entry expires that long after it was read.
 
-use std::borrow::Borrow;
 use std::collections::HashMap;
-use std::hash::{Hash, Hasher};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -34,66 +32,34 @@ pub const TTL: Duration = Duration::from_secs(1);
 /// Entries kept at most per map; a full map is cleared (the database stays the truth).
 const MAX_ENTRIES: usize = 10_000;
 
-/// Key of a latest-model entry: fleet id, vehicle name, model name.
-struct LatestKey {
-    fleet_id: i64,
-    vehicle: String,
-    name: String,
+/// Latest model ids by fleet id, vehicle name and model name. Nested, so a lookup borrows
+/// the two names instead of building a `String` key on every GetLatestModel.
+#[derive(Default)]
+struct LatestIds {
+    by_fleet: HashMap<i64, HashMap<String, HashMap<String, Latest>>>,
+    len: usize,
 }
 
-/// The key as borrowed parts, so that a lookup hashes and compares (fleet, &str, &str) without
-/// building two `String`s on every GetLatestModel. The map is keyed by [`LatestKey`], which
-/// borrows as this trait object; both sides hash and compare through [`KeyParts::parts`], so
-/// they agree as `Borrow` requires.
-trait KeyParts {
-    fn parts(&self) -> (i64, &str, &str);
-}
+impl LatestIds {
+    fn get(&self, fleet_id: i64, vehicle: &str, name: &str) -> Option<&Latest> {
+        self.by_fleet.get(&fleet_id)?.get(vehicle)?.get(name)
+    }
 
-impl KeyParts for LatestKey {
-    fn parts(&self) -> (i64, &str, &str) {
-        (self.fleet_id, &self.vehicle, &self.name)
+    fn insert(&mut self, fleet_id: i64, vehicle: &str, name: &str, entry: Latest) {
+        if self.len >= MAX_ENTRIES {
+            *self = LatestIds::default();
+        }
+        let names = self
+            .by_fleet
+            .entry(fleet_id)
+            .or_default()
+            .entry(vehicle.to_string())
+            .or_default();
+        if names.insert(name.to_string(), entry).is_none() {
+            self.len += 1;
+        }
     }
 }
-
-impl KeyParts for (i64, &str, &str) {
-    fn parts(&self) -> (i64, &str, &str) {
-        *self
-    }
-}
-
-impl<'a> Borrow<dyn KeyParts + 'a> for LatestKey {
-    fn borrow(&self) -> &(dyn KeyParts + 'a) {
-        self
-    }
-}
-
-impl Hash for dyn KeyParts + '_ {
-    fn hash<H: Hasher>(&self, state: &mut H) {
-        self.parts().hash(state);
-    }
-}
-
-impl PartialEq for dyn KeyParts + '_ {
-    fn eq(&self, other: &Self) -> bool {
-        self.parts() == other.parts()
-    }
-}
-
-impl Eq for dyn KeyParts + '_ {}
-
-impl Hash for LatestKey {
-    fn hash<H: Hasher>(&self, state: &mut H) {
-        self.parts().hash(state);
-    }
-}
-
-impl PartialEq for LatestKey {
-    fn eq(&self, other: &Self) -> bool {
-        self.parts() == other.parts()
-    }
-}
-
-impl Eq for LatestKey {}
 
 /// A latest-model entry: the model id (shared, so a hit copies no string), the generation it
 /// was read under and when.
@@ -103,7 +69,7 @@ type Latest = (Arc<str>, u64, Instant);
 #[derive(Default)]
 pub struct Memo {
     tokens: Mutex<HashMap<Vec<u8>, (Principal, Instant)>>,
-    latest: Mutex<HashMap<LatestKey, Latest>>,
+    latest: Mutex<LatestIds>,
     /// Moves at every commit start and finish.
     generation: AtomicU64,
     /// Model commits in flight.
@@ -149,7 +115,7 @@ impl Memo {
     pub fn latest(&self, fleet_id: i64, vehicle: &str, name: &str) -> Option<Arc<str>> {
         let current = self.read_generation()?;
         let map = self.latest.lock().ok()?;
-        let (id, g, at) = map.get(&(fleet_id, vehicle, name) as &dyn KeyParts)?;
+        let (id, g, at) = map.get(fleet_id, vehicle, name)?;
         (*g == current && at.elapsed() < TTL).then(|| Arc::clone(id))
     }
 
@@ -171,15 +137,8 @@ impl Memo {
         if self.generation.load(Ordering::SeqCst) != generation {
             return;
         }
-        if map.len() >= MAX_ENTRIES {
-            map.clear();
-        }
-        let key = LatestKey {
-            fleet_id,
-            vehicle: vehicle.to_string(),
-            name: name.to_string(),
-        };
-        map.insert(key, (Arc::from(model_id), generation, Instant::now()));
+        let entry = (Arc::from(model_id), generation, Instant::now());
+        map.insert(fleet_id, vehicle, name, entry);
     }
 
     /// Call before a transaction that may write a model.
@@ -253,5 +212,23 @@ mod tests {
         let g = m.read_generation().unwrap();
         m.put_latest(g, 1, "q1", "roll", "m2");
         assert_eq!(m.latest(1, "q1", "roll").as_deref(), Some("m2"));
+    }
+
+    #[test]
+    fn latest_ids_stay_bounded_and_a_rewrite_does_not_count_twice() {
+        let mut ids = LatestIds::default();
+        let at = Instant::now();
+        for _ in 0..3 {
+            ids.insert(1, "q1", "roll", (Arc::from("m1"), 0, at));
+        }
+        assert_eq!(ids.len, 1);
+        for k in 0..MAX_ENTRIES {
+            ids.insert(2, &format!("v{k}"), "roll", (Arc::from("m"), 0, at));
+        }
+        // The table was full before the last insert, so it started again from that entry.
+        assert_eq!(ids.len, 1);
+        assert!(ids.get(1, "q1", "roll").is_none());
+        let last = format!("v{}", MAX_ENTRIES - 1);
+        assert!(ids.get(2, &last, "roll").is_some());
     }
 }
