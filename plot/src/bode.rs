@@ -333,32 +333,20 @@ fn coherence_panel(
     Ok(())
 }
 
+/// The dryer record and the fit the integration tests use.
+#[cfg(test)]
+#[path = "../../tests/support/fit_reports.rs"]
+mod fit_reports;
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
+    use super::fit_reports as common;
     use super::*;
-    use sysid_core::{DatasetSpec, DecodeOptions, FitContext, RawParams};
 
     #[test]
     fn fitted_phase_starts_on_the_same_turn_as_the_measured_phase() {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../tests/fixtures/daisy/dryer.dat"
-        );
-        let opts = DecodeOptions {
-            columns: Some(vec!["u".into(), "y".into()]),
-            sample_time: Some(0.08),
-            ..DecodeOptions::default()
-        };
-        let log = sysid_plugins::decode_file(std::path::Path::new(path), None, &opts).unwrap();
-        let req = sysid_plugins::FitRequest {
-            method: "freq".into(),
-            params: RawParams::new(),
-            spec: DatasetSpec::new(vec!["u".into()], "y".into()),
-            validation: None,
-            mode: None,
-        };
-        let r = sysid_plugins::fit(&log, &req, &FitContext::with_seed(0)).unwrap();
+        let r = common::fit(&common::dryer(), &["u"], "freq", &[], false);
         let meas = measured(&r).unwrap();
         let models = model_lines(&r, &meas);
         let (m, f) = (&meas[0].1, &models[0]);

@@ -2,7 +2,8 @@
 //! registry the CLI uses, and a synthetic two-input record for the MISO cases.
 //!
 //! One file included by path (`#[path] mod common;`) by the integration tests of `sysid-plot`
-//! and `sysid-export`, which need the same reports: a crate of its own for these few helpers
+//! and `sysid-export` and by the Bode unit test in `plot/src/bode.rs`, which need the same
+//! reports: a crate of its own for these few helpers
 //! would cost both a build and a dependency for test code only.
 #![allow(clippy::unwrap_used, dead_code)]
 
