@@ -75,6 +75,11 @@ pub struct DatasetSpec {
     /// Split at gaps into separate segments instead of refusing them (default false).
     #[serde(default)]
     pub split_gaps: bool,
+    /// The closed loop's external input (a rate or attitude target, a pilot stick), carried
+    /// onto the grid like the inputs; estimators that identify in closed loop use it
+    /// ([`Dataset::reference`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
 }
 
 impl DatasetSpec {
@@ -93,6 +98,7 @@ impl DatasetSpec {
             output_interp: Interp::Linear,
             max_gap_periods: 5.0,
             split_gaps: false,
+            reference: None,
         }
     }
 
@@ -150,6 +156,13 @@ pub struct Dataset {
     pub output: Vec<f64>,
     /// Detrending that was applied.
     pub detrend: Detrend,
+    /// The closed loop's external input on the same grid (as long as `output`), when the
+    /// spec named one: a rate or attitude target or a pilot stick that drives the loop
+    /// independently of the noise. Estimators that identify in closed loop use it as an
+    /// instrument or a first-stage input; the others ignore it.
+    pub reference: Option<Vec<f64>>,
+    /// Name of the reference (the expression as given, canonicalised).
+    pub reference_name: Option<String>,
     /// Contiguous pieces, in row order, tiling `0..len` (one without gaps).
     segments: Vec<Segment>,
     /// What the user should know about how the dataset was built (dropped pieces).
@@ -167,6 +180,10 @@ struct DatasetRepr {
     inputs: Vec<Vec<f64>>,
     output: Vec<f64>,
     detrend: Detrend,
+    #[serde(default)]
+    reference: Option<Vec<f64>>,
+    #[serde(default)]
+    reference_name: Option<String>,
     #[serde(default)]
     segments: Vec<Segment>,
     #[serde(default)]
@@ -197,6 +214,8 @@ impl From<DatasetRepr> for Dataset {
             inputs: r.inputs,
             output: r.output,
             detrend: r.detrend,
+            reference: r.reference,
+            reference_name: r.reference_name,
             segments,
             warnings: r.warnings,
         }
@@ -251,6 +270,8 @@ impl Dataset {
             inputs,
             output,
             detrend: Detrend::None,
+            reference: None,
+            reference_name: None,
             segments: vec![Segment {
                 start: 0,
                 len,
@@ -258,6 +279,26 @@ impl Dataset {
             }],
             warnings: Vec::new(),
         })
+    }
+
+    /// The same dataset with `values` as the closed loop's reference (see
+    /// [`Dataset::reference`]), checked: as long as the output, finite.
+    pub fn with_reference(mut self, name: impl Into<String>, values: Vec<f64>) -> Result<Self> {
+        let name = name.into();
+        if values.len() != self.output.len() {
+            return Err(Error::arg(
+                "--reference",
+                format!(
+                    "reference `{name}` has {} samples, the output {}",
+                    values.len(),
+                    self.output.len()
+                ),
+            ));
+        }
+        check_finite(&name, &values, self.start, self.sample_time)?;
+        self.reference = Some(values);
+        self.reference_name = Some(name);
+        Ok(self)
     }
 
     /// Joins datasets recorded separately (separate experiments of one system) into one
@@ -284,7 +325,10 @@ impl Dataset {
                     ),
                 ));
             }
-            if p.input_names != first.input_names || p.output_name != first.output_name {
+            if p.input_names != first.input_names
+                || p.output_name != first.output_name
+                || p.reference_name != first.reference_name
+            {
                 return Err(Error::arg(
                     "datasets",
                     format!(
@@ -309,6 +353,9 @@ impl Dataset {
                 acc.extend_from_slice(u);
             }
             out.output.extend_from_slice(&p.output);
+            if let (Some(acc), Some(r)) = (out.reference.as_mut(), p.reference.as_ref()) {
+                acc.extend_from_slice(r);
+            }
             out.warnings.extend(p.warnings.iter().cloned());
         }
         out.segments.retain(|s| s.len > 0);
@@ -422,6 +469,8 @@ impl Dataset {
             inputs: self.inputs.iter().map(|u| u[from..to].to_vec()).collect(),
             output: self.output[from..to].to_vec(),
             detrend: self.detrend,
+            reference: self.reference.as_ref().map(|r| r[from..to].to_vec()),
+            reference_name: self.reference_name.clone(),
             segments,
             warnings: self.warnings.clone(),
         })
@@ -447,6 +496,9 @@ impl Dataset {
         for seg in &self.segments {
             for u in &mut self.inputs {
                 clamp(u, seg);
+            }
+            if let Some(r) = &mut self.reference {
+                clamp(r, seg);
             }
             clamp(&mut self.output, seg);
         }
@@ -480,6 +532,13 @@ impl Dataset {
             .iter()
             .map(|s| ChannelExpr::parse(s, log))
             .collect::<Result<Vec<_>>>()?;
+        let ref_expr = match &spec.reference {
+            Some(r) => Some(ChannelExpr::parse(r, log).map_err(|e| match e {
+                Error::InvalidArgument { reason, .. } => Error::arg("--reference", reason),
+                other => other,
+            })?),
+            None => None,
+        };
         let first_out = log.require(&out_expr.terms[0].1)?;
         let ts = match spec.sample_time {
             Some(ts) => {
@@ -506,7 +565,11 @@ impl Dataset {
             )));
         }
         let mut used: Vec<&Channel> = Vec::new();
-        for e in in_exprs.iter().chain(std::iter::once(&out_expr)) {
+        for e in in_exprs
+            .iter()
+            .chain(std::iter::once(&out_expr))
+            .chain(ref_expr.as_ref())
+        {
             for (_, n) in &e.terms {
                 let c = log.require(n)?;
                 if !used.iter().any(|u| u.name == c.name) {
@@ -592,6 +655,10 @@ impl Dataset {
             .iter()
             .map(|e| combine(e, spec.input_interp))
             .collect::<Result<Vec<_>>>()?;
+        let reference = ref_expr
+            .as_ref()
+            .map(|e| combine(e, spec.input_interp))
+            .transpose()?;
         let mut ds = Dataset {
             sample_time: ts,
             start: segments[0].t0,
@@ -600,6 +667,8 @@ impl Dataset {
             inputs,
             output,
             detrend: Detrend::None,
+            reference,
+            reference_name: ref_expr.as_ref().map(ToString::to_string),
             segments,
             warnings,
         };

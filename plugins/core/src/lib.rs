@@ -9,6 +9,7 @@
 //! What it is not: no decoder, no estimator, no I/O beyond `Read`, no async runtime, no
 //! database. It depends on numeric and serde crates only (DESIGN.md dependency rules).
 
+pub mod baseline;
 pub mod dataset;
 pub mod error;
 pub mod estimator;
@@ -20,6 +21,7 @@ pub mod model;
 pub mod modes;
 pub mod params;
 pub mod poles;
+pub mod quality;
 pub mod report;
 pub mod signal;
 pub mod sim;
@@ -36,4 +38,5 @@ pub use model::{
     TransferFunction,
 };
 pub use params::{ParamKind, ParamSpec, RawParams};
+pub use quality::{Quality, Reason, Verdict};
 pub use report::FitReport;

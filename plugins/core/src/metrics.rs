@@ -16,6 +16,18 @@
 //! | `bic` | `N ln V + d ln N` |
 //! | `j_rms` | `sqrt(mean((y - ys)^2))` (CIFER's J_rms with unit scale) |
 //! | `tic` | `rms(y - ys) / (rms(y) + rms(ys))` (Theil inequality coefficient) |
+//! | `baseline_fit_percent` | one-step fit of the input-free AR model (see below) |
+//! | `baseline_fit_percent_sim` | the better of the output's mean (0 %) and the model's own response with every input held at its mean |
+//! | `skill`, `skill_sim` | `fit_percent - baseline_fit_percent`, `fit_percent_sim - baseline_fit_percent_sim` (percentage points) |
+//!
+//! The simulation metrics (`fit_percent_sim`, `j_rms`, `tic`) are computed over the samples
+//! after the initial-state prefix of [`crate::sim`] (`initial_state_samples` of them in each
+//! segment), the prediction metrics over `k >= k0`. A model must beat the baselines to carry
+//! information about its input: the input-free AR model has the model's output order (a
+//! polynomial model's `na`, a continuous model's denominator order, at least 1) and an
+//! intercept, is fitted by least squares on the estimation window and applied unchanged to
+//! the validation window. `skill` is `None` for models whose one-step prediction is their
+//! simulation (continuous models): their information shows in `skill_sim`.
 //!
 //! Residual tests use the one-step prediction errors `e`. Whiteness: the normalised
 //! autocorrelation `r_e(k)`, k = 1..max_lag, with the 95 % band `1.96/sqrt(N)`; the verdict is the
@@ -28,26 +40,39 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Fit metrics on one segment. Fields that do not apply are `None` and omitted from JSON.
+/// `null` reads as NaN: non-finite metrics are written as `null` (JSON has no NaN).
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Fit metrics on one segment. Fields that do not apply are `None` and omitted from JSON;
+/// non-finite values are written as `null`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// Samples the metrics are computed over.
     pub samples: usize,
     /// Sum of squared one-step prediction errors (J_SEQ).
+    #[serde(deserialize_with = "nan_if_null")]
     pub sse: f64,
     /// Coefficient of determination of the one-step prediction (J_MCC).
+    #[serde(deserialize_with = "nan_if_null")]
     pub r2: f64,
     /// MATLAB `compare` fit of the one-step prediction, percent.
+    #[serde(deserialize_with = "nan_if_null")]
     pub fit_percent: f64,
     /// MATLAB `compare` fit of the free-run simulation, percent.
     pub fit_percent_sim: Option<f64>,
     /// Mean squared prediction error V.
+    #[serde(deserialize_with = "nan_if_null")]
     pub mse: f64,
     /// Akaike information criterion.
+    #[serde(deserialize_with = "nan_if_null")]
     pub aic: f64,
     /// Akaike final prediction error.
+    #[serde(deserialize_with = "nan_if_null")]
     pub fpe: f64,
     /// Bayesian information criterion.
+    #[serde(deserialize_with = "nan_if_null")]
     pub bic: f64,
     /// RMS of the simulation error.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -55,6 +80,27 @@ pub struct Metrics {
     /// Theil inequality coefficient of the simulation.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tic: Option<f64>,
+    /// One-step fit of the input-free AR model of the same output order, percent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baseline_fit_percent: Option<f64>,
+    /// Simulation baseline, percent: the better of the output's mean (0 %) and the model's
+    /// response with every input held at its mean from the same initial state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baseline_fit_percent_sim: Option<f64>,
+    /// `fit_percent - baseline_fit_percent` (percentage points).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skill: Option<f64>,
+    /// `fit_percent_sim - baseline_fit_percent_sim` (percentage points).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skill_sim: Option<f64>,
+    /// Samples at the start of each segment that fixed the simulation's initial state (not
+    /// counted in the simulation metrics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_state_samples: Option<usize>,
+    /// Why there is no simulation (a diverging model, a poor frequency-domain fit, a
+    /// failure), when there is none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulation: Option<String>,
     /// Estimator-specific metrics (e.g. NAVFIT `cost`, `cost_verdict`, `coherence_mean`).
     #[serde(flatten)]
     pub extra: std::collections::BTreeMap<String, serde_json::Value>,
@@ -112,6 +158,45 @@ pub fn compute(y: &[f64], yp: &[f64], ys: Option<&[f64]>, k0: usize, d: usize) -
     m.bic = nonfinite_to_nan(m.bic);
     m.fpe = nonfinite_to_nan(m.fpe);
     m
+}
+
+/// The simulation metrics of `ys` against `y` over `rows`: fit percent, J_rms and TIC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimFit {
+    /// MATLAB `compare` fit, percent.
+    pub fit_percent: f64,
+    /// RMS of the simulation error.
+    pub j_rms: f64,
+    /// Theil inequality coefficient.
+    pub tic: f64,
+}
+
+/// MATLAB `compare` fit percent of `yhat` against `y`: `100 (1 - |y - yhat| / |y - ybar|)`
+/// (NaN for a constant `y`).
+pub fn fit_percent(y: &[f64], yhat: &[f64]) -> f64 {
+    let n = y.len().min(yhat.len());
+    if n == 0 {
+        return f64::NAN;
+    }
+    let ybar = y[..n].iter().sum::<f64>() / n as f64;
+    let sst: f64 = y[..n].iter().map(|v| (v - ybar).powi(2)).sum();
+    let sse: f64 = y[..n].iter().zip(yhat).map(|(a, b)| (a - b).powi(2)).sum();
+    nonfinite_to_nan(100.0 * (1.0 - (sse / sst).sqrt()))
+}
+
+/// [`SimFit`] of `ys` against `y` (equal lengths; the caller chooses the rows).
+pub fn sim_fit(y: &[f64], ys: &[f64]) -> SimFit {
+    let n = y.len().min(ys.len());
+    let nf = n.max(1) as f64;
+    let sse: f64 = y.iter().zip(ys).map(|(a, b)| (a - b).powi(2)).sum();
+    let e_rms = (sse / nf).sqrt();
+    let rms = |x: &[f64]| (x.iter().map(|v| v * v).sum::<f64>() / nf).sqrt();
+    let denom = rms(&y[..n]) + rms(&ys[..n]);
+    SimFit {
+        fit_percent: fit_percent(y, ys),
+        j_rms: nonfinite_to_nan(e_rms),
+        tic: nonfinite_to_nan(if denom > 0.0 { e_rms / denom } else { 0.0 }),
+    }
 }
 
 /// Residual whiteness and independence tests.

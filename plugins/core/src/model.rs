@@ -144,6 +144,10 @@ pub struct Diagnostics {
     pub unstable: bool,
     /// Things the user should know (bias of a method, poor convergence of one parameter, ...).
     pub warnings: Vec<String>,
+    /// Quality reasons the estimator found itself (e.g. a poor frequency-domain cost or low
+    /// coherence); core adds them to the report's `quality.reasons`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub findings: Vec<crate::quality::Reason>,
     /// Estimator-specific extras (e.g. `order_search` for `orders=auto`).
     #[serde(flatten)]
     pub extra: BTreeMap<String, serde_json::Value>,

@@ -1,17 +1,107 @@
 //! Simulation and prediction of fitted models on a dataset's inputs.
 //!
-//! - Polynomial models: free-run simulation (noise set to zero, the first `k0` samples taken
-//!   from the measurement as initial conditions) and k-step-ahead prediction with the noise
-//!   model, as MATLAB's `sim` and `predict`.
+//! - Polynomial models: free-run simulation (noise set to zero) and k-step-ahead prediction with
+//!   the noise model, as MATLAB's `sim` and `predict`.
 //! - Continuous models: exact zero-order-hold discretisation of a controllable canonical
 //!   realisation (augmented matrix exponential), the delay applied to the input (fractional
-//!   part by linear interpolation), and the initial state estimated by least squares, as
-//!   MATLAB's `compare` does by default.
+//!   part by linear interpolation).
+//!
+//! # The initial-condition rule
+//!
+//! One rule for every model kind, the same on estimation and validation windows: the initial
+//! state of a free-run simulation is the least-squares fit to the first
+//! [`initial_state_samples`] measured outputs of the window (of each segment): its first tenth,
+//! `P = max(nx, ceil(N / 10))` samples for a model with `nx` states (a polynomial model's `k0`
+//! past outputs, a continuous model's order) and `N` samples. The simulation metrics are
+//! computed over the samples after that prefix only, so the fitted start never counts as fit,
+//! and the prefix is long enough that measurement noise does not set the initial velocity of
+//! a slow or integrating model.
+//! (MATLAB's `compare` estimates the initial state over the whole record by default, which
+//! lets a model with a free initial state score what a straight line would on short windows.)
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{Error, Result};
 use crate::model::{Model, Polynomial, TransferFunction};
+
+/// Samples at the start of an `n`-sample window from which the initial state of a model with
+/// `nx` states is fitted (the module docs' rule): `max(nx, ceil(n / 10))`, at most `n`.
+pub fn initial_state_prefix(nx: usize, n: usize) -> usize {
+    n.div_ceil(10).max(nx).min(n)
+}
+
+/// The number of states the initial-condition rule fits for `model`: a polynomial model's `k0`
+/// past outputs, a continuous model's denominator order; 0 for a frequency response.
+pub fn model_states(model: &Model) -> usize {
+    let order = |den: &[f64]| {
+        let lead = den.iter().position(|v| *v != 0.0).unwrap_or(den.len());
+        den.len().saturating_sub(lead + 1)
+    };
+    match model {
+        Model::Polynomial(p) => p.k0(),
+        Model::TransferFunction(tf) => order(&tf.den),
+        Model::Physical(ph) => order(&ph.dynamics.den),
+        Model::FrequencyResponse(_) => 0,
+    }
+}
+
+/// [`initial_state_prefix`] of `model` on an `n`-sample window.
+pub fn initial_state_samples(model: &Model, n: usize) -> usize {
+    initial_state_prefix(model_states(model), n)
+}
+
+/// Least-squares solution of `o x = r` by SVD with a relative rank cut; `None` when the
+/// system is empty, all zero or not finite.
+fn ls_solve(o: DMatrix<f64>, r: DVector<f64>) -> Option<DVector<f64>> {
+    if o.iter().chain(r.iter()).any(|v| !v.is_finite()) {
+        return None;
+    }
+    if o.iter().all(|v| *v == 0.0) {
+        return None;
+    }
+    let svd = o.svd(true, true);
+    let top = svd.singular_values.max();
+    if !(top.is_finite() && top > 0.0) {
+        return None;
+    }
+    svd.solve(&r, 1e-10 * top).ok()
+}
+
+/// Free-run simulation of a polynomial model from the initial values that best explain the
+/// first [`initial_state_prefix`] samples of `y` (the module docs' rule). The simulation is
+/// affine in the `k0` initial output values, so they are found by least squares on the prefix
+/// from `k0 + 1` simulations of the prefix alone, then the whole record is simulated once.
+pub fn simulate_polynomial_fitted(p: &Polynomial, inputs: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
+    let n = y.len();
+    let k0 = p.k0().min(n);
+    let pl = initial_state_prefix(k0, n);
+    if k0 == 0 || pl == 0 {
+        return simulate_polynomial(p, inputs, y);
+    }
+    let u_pre: Vec<Vec<f64>> = inputs
+        .iter()
+        .map(|u| u[..pl.min(u.len())].to_vec())
+        .collect();
+    let forced = simulate_polynomial(p, &u_pre, &vec![0.0; pl]);
+    let zero_u: Vec<Vec<f64>> = u_pre.iter().map(|u| vec![0.0; u.len()]).collect();
+    let mut o = DMatrix::<f64>::zeros(pl, k0);
+    for j in 0..k0 {
+        let mut e = vec![0.0; pl];
+        e[j] = 1.0;
+        for (i, v) in simulate_polynomial(p, &zero_u, &e).into_iter().enumerate() {
+            o[(i, j)] = v;
+        }
+    }
+    let r = DVector::from_iterator(pl, (0..pl).map(|i| y[i] - forced[i]));
+    let Some(v) = ls_solve(o, r) else {
+        return simulate_polynomial(p, inputs, y);
+    };
+    let mut start = y.to_vec();
+    for (s, x) in start.iter_mut().zip(v.iter()) {
+        *s = *x;
+    }
+    simulate_polynomial(p, inputs, &start)
+}
 
 /// Free-run simulation of a polynomial model. Samples before `k0` are the measured ones.
 pub fn simulate_polynomial(p: &Polynomial, inputs: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
@@ -189,7 +279,11 @@ fn delayed(u: &[f64], delay_samples: f64) -> Vec<f64> {
 }
 
 /// Simulates a continuous MISO model (common denominator) plus a constant `forcing` term on
-/// the right-hand side, with the initial state fitted to `y` by least squares.
+/// the right-hand side, with the initial state fitted by least squares to the first
+/// [`initial_state_prefix`] samples of `y` (the module docs' rule).
+///
+/// Errors ([`Error::Data`]): a model with non-finite coefficients, poles too fast for the
+/// sample time, or a simulation that overflows.
 pub fn simulate_continuous(
     tf: &TransferFunction,
     forcing: f64,
@@ -197,6 +291,16 @@ pub fn simulate_continuous(
     y: &[f64],
     ts: f64,
 ) -> Result<Vec<f64>> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !(finite(&tf.den)
+        && tf.num.iter().all(|n| finite(n))
+        && tf.delay.is_finite()
+        && forcing.is_finite())
+    {
+        return Err(Error::data(
+            "the model has non-finite coefficients: it cannot be simulated",
+        ));
+    }
     if tf.num.len() != inputs.len() {
         return Err(Error::Internal(format!(
             "model has {} numerators for {} inputs",
@@ -221,12 +325,17 @@ pub fn simulate_continuous(
             *f += v;
         }
     }
-    // Free responses of the n states; fit the initial state on a bounded prefix.
+    if !finite(&forced) {
+        return Err(Error::data(
+            "the simulation overflows: the model diverges on this record",
+        ));
+    }
+    // Free responses of the n states; fit the initial state on the documented prefix.
     let order = basis.f.nrows();
     if order == 0 || n == 0 {
         return Ok(forced);
     }
-    let rows = n.min(20_000);
+    let rows = initial_state_prefix(order, n);
     let zeros = vec![0.0; rows];
     let mut o = DMatrix::<f64>::zeros(rows, order);
     for j in 0..order {
@@ -238,16 +347,20 @@ pub fn simulate_continuous(
         }
     }
     let r = DVector::from_iterator(rows, (0..rows).map(|i| y[i] - forced[i]));
-    let svd = o.clone().svd(true, true);
-    let x0 = svd
-        .solve(&r, 1e-10 * svd.singular_values.max())
-        .map_err(|e| Error::Internal(format!("initial-state fit: {e}")))?;
+    let x0 = ls_solve(o, r).unwrap_or_else(|| DVector::zeros(order));
     let free = run(&basis, &vec![0.0; n], Some(&x0));
-    Ok(forced.iter().zip(free).map(|(a, b)| a + b).collect())
+    let out: Vec<f64> = forced.iter().zip(free).map(|(a, b)| a + b).collect();
+    if !finite(&out) {
+        return Err(Error::data(
+            "the simulation overflows: the model diverges on this record",
+        ));
+    }
+    Ok(out)
 }
 
-/// Free-run simulation of any simulable model on `inputs`, `y` supplying initial conditions.
-/// `None` for a model kind that cannot be simulated (a bare frequency response).
+/// Free-run simulation of any simulable model on `inputs`, its initial state fitted to the
+/// first samples of `y` by the module docs' rule. `None` for a model kind that cannot be
+/// simulated (a bare frequency response).
 pub fn simulate(
     model: &Model,
     inputs: &[Vec<f64>],
@@ -255,7 +368,7 @@ pub fn simulate(
     ts: f64,
 ) -> Result<Option<Vec<f64>>> {
     Ok(match model {
-        Model::Polynomial(p) => Some(simulate_polynomial(p, inputs, y)),
+        Model::Polynomial(p) => Some(simulate_polynomial_fitted(p, inputs, y)),
         Model::TransferFunction(tf) => Some(simulate_continuous(tf, 0.0, inputs, y, ts)?),
         Model::Physical(ph) => Some(simulate_continuous(
             &ph.dynamics,

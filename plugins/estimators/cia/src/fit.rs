@@ -709,6 +709,7 @@ impl FittedCia {
                 unstable,
                 warnings,
                 extra,
+                findings: Vec::new(),
             },
             series,
         }

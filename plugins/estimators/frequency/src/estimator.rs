@@ -1117,6 +1117,7 @@ impl FittedFreq {
                 unstable,
                 warnings: self.warnings,
                 extra,
+                findings: Vec::new(),
             },
             series,
         }

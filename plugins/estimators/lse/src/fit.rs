@@ -111,6 +111,7 @@ impl FittedLse {
                 unstable,
                 warnings: self.warnings.clone(),
                 extra,
+                findings: Vec::new(),
             },
             series: BTreeMap::new(),
         }
