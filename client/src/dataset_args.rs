@@ -112,6 +112,14 @@ pub struct FitSpecArgs {
     /// Fit only the longest segment flown in this flight mode (e.g. ALT_HOLD, POSCTL).
     #[arg(long)]
     mode: Option<String>,
+    /// The closed loop's external input (rate or attitude target, pilot stick), a channel or
+    /// expression: arx, oe and freq then identify the plant without the feedback bias.
+    #[arg(long)]
+    reference: Option<String>,
+    /// Fit the longest clean stretch of each window instead of only warning about ground
+    /// time, extreme attitude, impacts, saturated inputs and output outliers.
+    #[arg(long)]
+    trim_unsafe: bool,
     /// Split at gaps longer than a few sample periods and fit the pieces as separate segments
     /// (each with its own initial conditions and detrending) instead of refusing the window.
     #[arg(long)]
@@ -164,6 +172,7 @@ impl FitSpecArgs {
             .output_interp
             .map_or(DEFAULT_OUTPUT_INTERP, Interp::from);
         spec.split_gaps = self.split_gaps;
+        spec.reference = self.reference.clone();
         let validation = (self.validate_start.is_some() || self.validate_end.is_some())
             .then_some((self.validate_start, self.validate_end));
         Ok(FitRequest {
@@ -172,6 +181,7 @@ impl FitSpecArgs {
             spec,
             validation,
             mode: self.mode.clone(),
+            trim_unsafe: self.trim_unsafe,
         })
     }
 
@@ -206,6 +216,8 @@ impl FitSpecArgs {
             input_interp: self.input_interp.map(|v| v.as_str().to_string()),
             output_interp: self.output_interp.map(|v| v.as_str().to_string()),
             detrend: self.detrend.map(|v| v.as_str().to_string()),
+            reference: self.reference.clone(),
+            trim_unsafe: self.trim_unsafe,
             // Named rather than `..Default::default()` so that a new field of the request is
             // a compile error here, not a silently empty value.
             log_id: String::new(),

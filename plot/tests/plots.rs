@@ -83,7 +83,9 @@ fn fit_plot_shows_measured_simulated_and_predicted_on_both_windows() {
 
 #[test]
 fn fit_plot_of_a_model_without_noise_model_draws_one_model_curve() {
-    let r = dryer("freq", &[]);
+    // The dryer's delay (about 0.2 s) lies beyond freq's default bound of 0.1 s: with the
+    // default the fit is poor (J > 100) and core does not simulate it.
+    let r = dryer("freq", &[("delay_max", "0.5")]);
     let svg = plot_with(
         &r,
         PlotKind::Fit,
@@ -280,7 +282,9 @@ fn available_kinds_follow_the_reports_series() {
         vec![PlotKind::Fit, PlotKind::Bode, PlotKind::Residuals]
     );
     assert_eq!(
-        PlotKind::available(&dryer("cia", &[])),
+        // The default altitude template makes no sense for a dryer (it comes out unstable
+        // and is not simulated); the continuous-time model does.
+        PlotKind::available(&dryer("cia", &[("model", "ct")])),
         vec![
             PlotKind::Fit,
             PlotKind::Bode,

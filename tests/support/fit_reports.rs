@@ -87,6 +87,7 @@ pub fn fit_ts(
         spec,
         validation: validation.then_some((Some(50.0), None)),
         mode: None,
+        trim_unsafe: false,
     };
     sysid_plugins::fit(log, &req, &FitContext::with_seed(0)).unwrap()
 }

@@ -109,6 +109,13 @@ pub trait Estimator: Send + Sync {
 
     /// Fits a model to `data`.
     fn fit(&self, data: &Dataset, params: &RawParams, ctx: &FitContext) -> Result<FittedModel>;
+
+    /// True when the estimator identifies in closed loop with the dataset's reference
+    /// ([`Dataset::reference`]); the pipeline warns when a reference is given to one that
+    /// does not.
+    fn uses_reference(&self) -> bool {
+        false
+    }
 }
 
 /// Finds an estimator by id in a registry list, with the known ids in the error.

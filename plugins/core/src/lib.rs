@@ -10,6 +10,7 @@
 //! database. It depends on numeric and serde crates only (DESIGN.md dependency rules).
 
 pub mod baseline;
+pub mod checks;
 pub mod dataset;
 pub mod error;
 pub mod estimator;

@@ -23,7 +23,8 @@
 //!
 //! | code | found when | verdict at best |
 //! |---|---|---|
-//! | `no_input_information` | on the judged window `skill_sim <= 5` and (`skill <= 1` or no one-step skill), or without a simulation `skill <= 1` | `useless` |
+//! | `no_input_information` | on the judged window `skill_sim <= 5` and `skill <= 1`; for models without a one-step predictor (continuous), `skill_sim <= 5` with a simulation fit of at least -20 %; without a simulation, `skill <= 1` | `useless` |
+//! | `simulation_poor` | the judged simulation fit is below 0 % and the input is not found uninformative | `poor` |
 //! | `window_not_airborne` | the log says landed or disarmed in the window (segment checks) | `useless` |
 //! | `closed_loop_suspected` | no reference was given and the model shows feedback: a negative gain, a numerator that changes sign and cancels at DC (`|B(1)| < 0.25 sum |b|`), or a magnitude rising by more than 3 dB per octave at the lowest frequency the window resolves | `poor` |
 //! | `unstable_model` | a pole outside the unit circle or in the right half plane | `poor` |
@@ -72,6 +73,9 @@ pub mod code {
     pub const WINDOW_EXTREME_ATTITUDE: &str = "window_extreme_attitude";
     /// The free-run simulation was not run or failed (the message says why).
     pub const SIMULATION_UNAVAILABLE: &str = "simulation_unavailable";
+    /// The free-run simulation fits worse than the output's mean: the model drifts or is
+    /// wrong (while the input does carry information, else `no_input_information`).
+    pub const SIMULATION_POOR: &str = "simulation_poor";
 }
 
 /// One-step skill (percentage points) at or below which the input adds nothing.
@@ -188,7 +192,8 @@ pub fn cap(code: &str) -> Option<Verdict> {
         | WINDOW_INPUT_SATURATED
         | WINDOW_OUTPUT_OUTLIERS
         | WINDOW_EXTREME_ATTITUDE
-        | SIMULATION_UNAVAILABLE => Verdict::Poor,
+        | SIMULATION_UNAVAILABLE
+        | SIMULATION_POOR => Verdict::Poor,
         NEGATIVE_GAIN | PARAMETERS_INSIGNIFICANT | VALIDATION_OVERLAPS_ESTIMATION => {
             Verdict::Usable
         }
@@ -309,8 +314,25 @@ fn magnitude(model: &Model, i: usize, w: f64) -> Option<f64> {
     }
 }
 
+/// [`dc_gains`] of a model whose poles are stable or integrating; none for an unstable model,
+/// whose "DC gain" says nothing about its sign.
+fn stable_gains(report: &FitReport, poles: &[Pole]) -> Vec<Option<Gain>> {
+    let discrete = matches!(report.model, Model::Polynomial(_));
+    let unstable = poles.iter().any(|p| {
+        if discrete {
+            p.abs() > 1.0 + 1e-9
+        } else {
+            p.re > 1e-9 * p.abs().max(1.0)
+        }
+    });
+    if unstable {
+        return Vec::new();
+    }
+    dc_gains(&report.model)
+}
+
 /// The feedback signatures of a fitted model (see the module docs), as messages.
-fn feedback_signatures(report: &FitReport) -> Vec<String> {
+fn feedback_signatures(report: &FitReport, poles: &[Pole]) -> Vec<String> {
     let model = &report.model;
     let mut out = Vec::new();
     let names = &report.data.inputs;
@@ -319,7 +341,7 @@ fn feedback_signatures(report: &FitReport) -> Vec<String> {
             .get(i)
             .map_or_else(|| format!("input {i}"), |n| format!("`{n}`"))
     };
-    for (i, g) in dc_gains(model).iter().enumerate() {
+    for (i, g) in stable_gains(report, poles).iter().enumerate() {
         if let Some(g) = g
             && g.value < 0.0
         {
@@ -414,12 +436,29 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
     // Input information against the baselines.
     let skill = judged.skill;
     let skill_sim = judged.skill_sim;
+    let fit_sim = judged.fit_percent_sim;
     let no_info = match (skill_sim, skill) {
         (Some(ks), Some(k)) => ks <= SKILL_SIM_MARGIN && k <= SKILL_MARGIN,
-        (Some(ks), None) => ks <= SKILL_SIM_MARGIN,
+        // Without a one-step predictor a simulation far worse than the mean says the model
+        // drifts, not that the input is uninformative.
+        (Some(ks), None) => ks <= SKILL_SIM_MARGIN && fit_sim.is_some_and(|f| f >= -20.0),
         (None, Some(k)) => k <= SKILL_MARGIN,
         (None, None) => false,
     };
+    if !no_info && let Some(f) = fit_sim.filter(|f| *f < 0.0) {
+        add(
+            &mut reasons,
+            Reason::new(
+                SIMULATION_POOR,
+                format!(
+                    "on the {window} window the free-run simulation fits {f:.1} %, worse than \
+                     the output's mean: the model drifts or is wrong; a plant identified in \
+                     closed loop (near-integrating rate dynamics) is better checked in the \
+                     frequency domain or on short windows"
+                ),
+            ),
+        );
+    }
     if no_info {
         let mut parts = Vec::new();
         if let (Some(f), Some(b)) = (judged.fit_percent_sim, judged.baseline_fit_percent_sim) {
@@ -462,7 +501,13 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
     let discrete = matches!(report.model, Model::Polynomial(_));
     let unstable: Vec<&Pole> = poles
         .iter()
-        .filter(|p| if discrete { p.abs() > 1.0 } else { p.re > 0.0 })
+        .filter(|p| {
+            if discrete {
+                p.abs() > 1.0 + 1e-9
+            } else {
+                p.re > 1e-9 * p.abs().max(1.0)
+            }
+        })
         .collect();
     if let Some(p) = unstable.first() {
         add(
@@ -487,7 +532,7 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
     }
     // Feedback signatures, when no reference took the feedback out.
     if report.data.reference.is_none() {
-        let sig = feedback_signatures(report);
+        let sig = feedback_signatures(report, poles);
         if !sig.is_empty() {
             add(
                 &mut reasons,
@@ -505,7 +550,7 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
             );
         }
     }
-    for (i, g) in dc_gains(&report.model).iter().enumerate() {
+    for (i, g) in stable_gains(report, poles).iter().enumerate() {
         if let Some(g) = g
             && g.value < 0.0
         {

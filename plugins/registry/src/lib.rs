@@ -10,9 +10,10 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
 
+use sysid_core::checks::{self, Finding};
 use sysid_core::{
     Dataset, DatasetSpec, DecodeOptions, Decoder, Error, Estimator, FitContext, FitReport,
-    FlightLog, ModeSegment, RawParams, Result, Window,
+    FlightLog, ModeSegment, RawParams, Reason, Result, Window,
 };
 
 /// Every decoder, binary formats first: CSV accepts almost any text, so it is tried last.
@@ -172,10 +173,14 @@ pub struct FitRequest {
     /// Channels, grid and estimation window; with `spec.split_gaps` a log's pieces between
     /// gaps are fitted as separate segments (the validation window is split the same way).
     pub spec: DatasetSpec,
-    /// Optional validation window `(start, end)`.
+    /// Optional validation window `(start, end)`. With a start and no estimation end, the
+    /// estimation window ends where validation starts.
     pub validation: Option<(Option<f64>, Option<f64>)>,
     /// Restrict the estimation window to the longest segment in this flight mode.
     pub mode: Option<String>,
+    /// Fit the longest clean stretch of each window instead of warning about what the
+    /// flight-segment checks find ([`sysid_core::checks`]).
+    pub trim_unsafe: bool,
 }
 
 /// The window of the longest segment of the log in flight mode `mode` (case-insensitive),
@@ -221,45 +226,164 @@ pub fn mode_window(log: &FlightLog, mode: &str, window: Window) -> Result<Window
     })
 }
 
-/// Checks a request against a log without fitting: estimator, parameters, channels, windows.
-/// Returns the estimation and validation datasets.
-pub fn prepare(log: &FlightLog, req: &FitRequest) -> Result<(Dataset, Option<Dataset>)> {
+/// The datasets of a request and what the flight-segment checks found in them.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The estimation dataset.
+    pub estimation: Dataset,
+    /// The validation dataset, when the request has a validation window.
+    pub validation: Option<Dataset>,
+    /// What the checks found in the windows fitted (after trimming, with `trim_unsafe`), as
+    /// quality reasons.
+    pub findings: Vec<Reason>,
+    /// What trimming did, for the report's warnings.
+    pub notes: Vec<String>,
+}
+
+/// Builds a window's dataset; with `trim`, rebuilds it on the longest clean stretch when the
+/// checks find something. Returns the dataset, its findings and a note about any trimming.
+fn checked_dataset(
+    log: &FlightLog,
+    spec: &DatasetSpec,
+    trim: bool,
+    which: &str,
+) -> Result<(Dataset, Vec<Finding>, Option<String>)> {
+    let ds = Dataset::from_log(log, spec)?;
+    let found = checks::findings(log, &ds);
+    if !trim || found.is_empty() {
+        return Ok((ds, found, None));
+    }
+    let bad = checks::unsafe_ranges(&found);
+    let Some((a, b)) = checks::clean_window(ds.start, ds.end(), &bad) else {
+        return Err(Error::data(format!(
+            "--trim-unsafe: nothing of the {which} window {:.3}..{:.3} s is clean flight ({}); \
+             choose another window",
+            ds.start,
+            ds.end(),
+            checks::reasons(&found)
+                .iter()
+                .map(|r| r.code.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    };
+    let trimmed_spec = spec.with_window(Some(a), Some(b));
+    let trimmed = Dataset::from_log(log, &trimmed_spec).map_err(|e| {
+        Error::data(format!(
+            "--trim-unsafe: the longest clean stretch of the {which} window is {a:.3}..{b:.3} s, \
+             too short to fit: {e}"
+        ))
+    })?;
+    let note = format!(
+        "--trim-unsafe: the {which} window {:.3}..{:.3} s was trimmed to its longest clean \
+         stretch {:.3}..{:.3} s, leaving out {}",
+        ds.start,
+        ds.end(),
+        trimmed.start,
+        trimmed.end(),
+        bad.iter()
+            .map(|(x, y)| format!("{:.2}..{:.2} s", x.max(ds.start), y.min(ds.end())))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let again = checks::findings(log, &trimmed);
+    Ok((trimmed, again, Some(note)))
+}
+
+/// Checks a request against a log and builds its datasets, with the flight-segment checks of
+/// both windows (see [`Prepared`]).
+pub fn prepare_checked(log: &FlightLog, req: &FitRequest) -> Result<Prepared> {
     let registry = estimators();
     let est = sysid_core::estimator::find(&registry, &req.method)?;
     if req.spec.inputs.is_empty() {
         return Err(Error::arg("--input", "give at least one input channel"));
     }
     est.check_params(&req.params, req.spec.inputs.len())?;
-    let data = match &req.mode {
-        Some(mode) => {
-            let mut spec = req.spec.clone();
-            spec.window = mode_window(log, mode, spec.window)?;
-            Dataset::from_log(log, &spec)?
+    let mut spec = req.spec.clone();
+    if let Some(mode) = &req.mode {
+        spec.window = mode_window(log, mode, spec.window)?;
+    }
+    // Validation after a start and no estimation end: the estimation window ends there.
+    let validation_start = req.validation.and_then(|(s, _)| s);
+    let cut_at = match (validation_start, spec.window.end) {
+        (Some(vs), None) => {
+            spec.window.end = Some(vs);
+            Some(vs)
         }
-        None => Dataset::from_log(log, &req.spec)?,
+        _ => None,
     };
+    let (mut data, mut found, note) = checked_dataset(log, &spec, req.trim_unsafe, "estimation")?;
+    if let Some(vs) = cut_at {
+        // The sample at the validation start belongs to validation.
+        let tol = 1e-6 * data.sample_time;
+        let keep = (0..data.len())
+            .take_while(|k| data.time(*k) < vs - tol)
+            .count();
+        if keep < data.len() {
+            data = data.slice(0, keep.max(1)).map_err(|_| {
+                Error::arg(
+                    "--validate-start",
+                    format!(
+                        "validation starts at {vs} s, at or before the estimation window's \
+                         start {} s; give --start before it or --end",
+                        data.start
+                    ),
+                )
+            })?;
+        }
+    }
+    let mut notes: Vec<String> = note.into_iter().collect();
     let val = match req.validation {
         Some((s, e)) => {
             let mut vspec = req.spec.with_window(s, e);
             // Validation runs on the estimation grid.
             vspec.sample_time = Some(data.sample_time);
-            Some(Dataset::from_log(log, &vspec).map_err(|err| match err {
-                Error::InvalidArgument { reason, .. } => {
-                    Error::arg("--validate-start/--validate-end", reason)
-                }
-                other => other,
-            })?)
+            let (v, vfound, vnote) = checked_dataset(log, &vspec, req.trim_unsafe, "validation")
+                .map_err(|err| match err {
+                    Error::InvalidArgument { reason, .. } => {
+                        Error::arg("--validate-start/--validate-end", reason)
+                    }
+                    other => other,
+                })?;
+            notes.extend(vnote);
+            found.extend(vfound.into_iter().map(|mut f| {
+                f.what = format!("validation window: {}", f.what);
+                f
+            }));
+            Some(v)
         }
         None => None,
     };
-    Ok((data, val))
+    Ok(Prepared {
+        estimation: data,
+        validation: val,
+        findings: checks::reasons(&found),
+        notes,
+    })
 }
 
-/// Fits `req` on `log` and assembles the report (metrics on both windows).
+/// Checks a request against a log without fitting: estimator, parameters, channels, windows.
+/// Returns the estimation and validation datasets.
+pub fn prepare(log: &FlightLog, req: &FitRequest) -> Result<(Dataset, Option<Dataset>)> {
+    prepare_checked(log, req).map(|p| (p.estimation, p.validation))
+}
+
+/// Fits `req` on `log` and assembles the report (metrics on both windows, the flight-segment
+/// checks and the quality verdict).
 pub fn fit(log: &FlightLog, req: &FitRequest, ctx: &FitContext) -> Result<FitReport> {
-    let (data, val) = prepare(log, req)?;
+    let p = prepare_checked(log, req)?;
     let registry = estimators();
     let est = sysid_core::estimator::find(&registry, &req.method)?;
-    let fitted = est.fit(&data, &req.params, ctx)?;
-    FitReport::assemble(fitted, &data, val.as_ref())
+    let mut fitted = est.fit(&p.estimation, &req.params, ctx)?;
+    if let Some(r) = &p.estimation.reference_name
+        && !est.uses_reference()
+    {
+        fitted.diagnostics.warnings.push(format!(
+            "estimator `{}` does not use a reference: `{r}` was ignored; arx, oe and freq \
+             identify in closed loop with one",
+            req.method
+        ));
+    }
+    fitted.diagnostics.warnings.extend(p.notes);
+    FitReport::assemble_with_findings(fitted, &p.estimation, p.validation.as_ref(), p.findings)
 }

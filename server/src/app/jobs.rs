@@ -257,6 +257,13 @@ impl App {
                 Interp::Linear,
             )?,
             detrend: parse_detrend(req.detrend.as_deref())?,
+            reference: req
+                .reference
+                .as_deref()
+                .map(str::trim)
+                .filter(|r| !r.is_empty())
+                .map(str::to_string),
+            trim_unsafe: req.trim_unsafe,
         };
         let log = self.load_log(p.fleet_id, &req.log_id).await?;
         for (i, input) in req.inputs.iter().enumerate() {
@@ -264,6 +271,9 @@ impl App {
                 .map_err(|e| plugin_error(e).with_field(format!("inputs[{i}]")))?;
         }
         ChannelExpr::parse(&req.output, &log).map_err(|e| plugin_error(e).with_field("output"))?;
+        if let Some(r) = &stored.reference {
+            ChannelExpr::parse(r, &log).map_err(|e| plugin_error(e).with_field("reference"))?;
+        }
         self.prepare_on_cpu(log, &stored).await?;
 
         let request_json = serde_json::to_string(&stored)

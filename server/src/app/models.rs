@@ -1425,6 +1425,7 @@ pub(super) mod tests {
             spec: sysid_core::DatasetSpec::new(vec!["u".into()], "y".into()),
             validation: None,
             mode: None,
+            trim_unsafe: false,
         };
         sysid_plugins::fit(&log, &req, &sysid_core::FitContext::with_seed(0)).unwrap()
     }

@@ -142,6 +142,11 @@ pub(crate) struct StoredRequest {
     pub input_interp: Interp,
     pub output_interp: Interp,
     pub detrend: Detrend,
+    /// The closed loop's reference expression (absent in requests stored before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
+    #[serde(default)]
+    pub trim_unsafe: bool,
 }
 
 impl StoredRequest {
@@ -154,12 +159,14 @@ impl StoredRequest {
         spec.input_interp = self.input_interp;
         spec.output_interp = self.output_interp;
         spec.split_gaps = self.split_gaps;
+        spec.reference = self.reference.clone();
         FitRequest {
             method: self.estimator.clone(),
             params: RawParams(self.params.clone()),
             spec,
             validation: self.validation.map(|w| (w.start, w.end)),
             mode: self.mode.clone(),
+            trim_unsafe: self.trim_unsafe,
         }
     }
 }
