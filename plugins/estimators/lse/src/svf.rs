@@ -13,6 +13,14 @@
 //! actuator commands, which is how inputs are resampled) or linear (first-order hold: smooth
 //! measured outputs, resampled linearly); both are exact for such inputs, through the matrix
 //! exponential of an augmented system.
+//!
+//! A held input delayed by `tau = (d + phi) Ts` (d whole samples, `0 <= phi < 1`) is again
+//! piecewise constant, but switches `phi Ts` after each sample time: over `[t_k, t_k+1]` it is
+//! `u(k-d-1)` for `phi Ts`, then `u(k-d)`. Its exact discretisation
+//! `x(k+1) = Phi x(k) + Gamma(Ts) u(k-d-1) + Gamma((1 - phi) Ts) (u(k-d) - u(k-d-1))`
+//! ([`Svf::delayed`], `Gamma(h)` the held-input response over `h`) has the shape of the
+//! first-order hold's update, so the same [`Svf::step`] runs it. Filter and delay commute, so
+//! this is the filtered command at `t - tau`, exactly, for any fractional delay.
 
 use nalgebra::DMatrix;
 use sysid_core::{Error, Result};
@@ -21,12 +29,16 @@ use sysid_core::{Error, Result};
 pub const MAX_ORDER: usize = 10;
 
 /// How a sampled signal is taken to behave between samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Hold {
     /// Held constant until the next sample (commands, zero-order hold).
     Zoh,
     /// Linear between samples (measured smooth signals, first-order hold).
     Foh,
+    /// Held, but switching this fraction of a period (in `[0, 1)`) after each sample time: a
+    /// held command delayed by a fraction of a sample ([`Svf::delayed`]). [`Svf::step`] takes
+    /// the value in force at the sample time and the one it switches to.
+    Delayed(f64),
 }
 
 /// A discretised state-variable filter of order n; see the module docs.
@@ -111,6 +123,30 @@ impl Svf {
             g0[i] = e[(i, n)];
             g1[i] = e[(i, n + 1)];
         }
+        if let Hold::Delayed(fraction) = hold {
+            if !(0.0..1.0).contains(&fraction) {
+                return Err(Error::Internal(format!(
+                    "delayed hold needs a fraction of a period in [0, 1), got {fraction}"
+                )));
+            }
+            // The held-input response over the last (1 - fraction) of the period: the same
+            // augmented exponential over the shorter time.
+            let hs = (1.0 - fraction) * h;
+            let mut ms = m.clone();
+            for v in ms.iter_mut() {
+                *v *= hs / h;
+            }
+            let es = ms.exp();
+            for i in 0..n {
+                g1[i] = es[(i, n)];
+            }
+            if g1.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Internal(format!(
+                    "state-variable filter of order {n} did not discretise for a delay fraction \
+                     {fraction}"
+                )));
+            }
+        }
         Ok(Svf {
             n,
             d,
@@ -119,6 +155,14 @@ impl Svf {
             g1,
             hold,
         })
+    }
+
+    /// The filter of a held input delayed by `fraction` of a period (`0 <= fraction < 1`; the
+    /// whole samples of a delay are an index shift): see the module docs. Step it with
+    /// `step(st, u(k-d-1), u(k-d))` and read it with `outputs(st, u(k-d-1), ..)`, the value in
+    /// force at the sample time.
+    pub fn delayed(n: usize, lambda: f64, ts: f64, fraction: f64) -> Result<Self> {
+        Svf::new(n, lambda, ts, Hold::Delayed(fraction))
     }
 
     /// Filter order n.
@@ -139,13 +183,13 @@ impl Svf {
     }
 
     /// Advances the state from sample k (value `x_k`) to sample k + 1 (value `x_next`, used by
-    /// the first-order hold only).
+    /// the first-order and the delayed hold only).
     #[inline]
     pub fn step(&self, st: &mut SvfState, x_k: f64, x_next: f64) {
         let n = self.n;
         let ramp = match self.hold {
             Hold::Zoh => 0.0,
-            Hold::Foh => x_next - x_k,
+            Hold::Foh | Hold::Delayed(_) => x_next - x_k,
         };
         if n == 2 {
             // The altitude model's order, unrolled: this loop dominates long fits.
@@ -242,6 +286,41 @@ mod tests {
         let last = &out[3999];
         assert!((last[0] - 2.5).abs() < 1e-10, "{}", last[0]);
         assert!(last[1..].iter().all(|v| v.abs() < 1e-10), "{last:?}");
+    }
+
+    #[test]
+    fn delayed_hold_equals_the_filter_of_the_command_shifted_on_a_finer_grid() {
+        // A held command delayed by 2.3 samples, filtered on the coarse grid with the delayed
+        // hold, against the plain held filter on a grid ten times finer where the delay is
+        // 23 whole fine samples: both are exact, so they agree to rounding.
+        let (lambda, ts, m) = (7.0, 0.02, 10usize);
+        let u: Vec<f64> = (0..300).map(|k| ((k * 7919) % 13) as f64 - 6.0).collect();
+        let (d, frac) = (2usize, 0.3);
+        let coarse = Svf::delayed(2, lambda, ts, frac).unwrap();
+        let fine = Svf::new(2, lambda, ts / m as f64, Hold::Zoh).unwrap();
+        let at = |k: isize| u[k.max(0) as usize];
+        let mut sc = SvfState::default();
+        let mut sf = SvfState::default();
+        let (mut oc, mut of) = ([0.0; 3], [0.0; 3]);
+        let shift = d * m + (frac * m as f64).round() as usize;
+        let mut worst = 0.0f64;
+        for k in 0..u.len() {
+            let (prev, cur) = (at(k as isize - d as isize - 1), at(k as isize - d as isize));
+            coarse.outputs(&sc, prev, &mut oc);
+            for j in 0..m {
+                let i = (k * m + j) as isize - shift as isize;
+                let v = at(i.div_euclid(m as isize));
+                if j == 0 {
+                    fine.outputs(&sf, v, &mut of);
+                }
+                fine.step(&mut sf, v, v);
+            }
+            if k > 10 {
+                worst = worst.max((oc[0] - of[0]).abs()).max((oc[1] - of[1]).abs());
+            }
+            coarse.step(&mut sc, prev, cur);
+        }
+        assert!(worst < 1e-12, "worst difference {worst:e}");
     }
 
     #[test]
