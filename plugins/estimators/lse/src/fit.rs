@@ -7,16 +7,18 @@ use sysid_core::dataset::MIN_SAMPLES;
 use sysid_core::poles::continuous_poles;
 use sysid_core::{
     Dataset, Detrend, Diagnostics, Error, FitContext, FittedModel, Model, Parameter, Physical,
-    Result, TransferFunction,
+    Reason, Result, TransferFunction,
 };
 use sysid_linalg::{LeastSquares, LinalgError, LsSolution};
 
+use crate::checks;
 use crate::params::{Derivative, Lse, LseModel};
+use crate::rate::{DelaySearch, RATE_EQUATION, RATE_EQUATION_MISO, RATE_FILTER_ORDER};
 use crate::svf::{Hold, MAX_ORDER, Svf, SvfState, transient_samples};
 use crate::{ID, VERSION};
 
 /// Cancellation and progress are looked at every this many samples.
-const CHECK_EVERY: usize = 1 << 16;
+pub(crate) const CHECK_EVERY: usize = 1 << 16;
 
 /// The equation of the altitude template, as reported.
 pub const ALTITUDE_EQUATION: &str = "z'' + K z' = Ku Uz - g";
@@ -49,6 +51,11 @@ pub struct FittedLse {
     pub sigma2: f64,
     /// What the user should know about this fit.
     pub warnings: Vec<String>,
+    /// The delay search of the rate model (`None` for the others).
+    pub delay_search: Option<DelaySearch>,
+    /// Quality findings about the physics of the fit (unstable dynamics, negative gains), for
+    /// the report's `quality.reasons`.
+    pub findings: Vec<Reason>,
 }
 
 impl FittedLse {
@@ -72,10 +79,10 @@ impl FittedLse {
     pub fn to_fitted_model(&self) -> FittedModel {
         let poles = continuous_poles(&self.dynamics.den);
         let unstable = poles.iter().any(|p| p.re > 0.0);
-        let model = match self.model {
-            LseModel::Altitude => Model::Physical(Physical {
-                template: "altitude".into(),
-                equation: ALTITUDE_EQUATION.into(),
+        let physical = |template: &str, equation: &str| {
+            Model::Physical(Physical {
+                template: template.into(),
+                equation: equation.into(),
                 values: self
                     .parameters
                     .iter()
@@ -83,10 +90,18 @@ impl FittedLse {
                     .collect(),
                 dynamics: self.dynamics.clone(),
                 forcing: self.forcing,
-            }),
+            })
+        };
+        let model = match self.model {
+            LseModel::Altitude => physical("altitude", ALTITUDE_EQUATION),
             LseModel::Ct => Model::TransferFunction(self.dynamics.clone()),
+            LseModel::Rate if self.dynamics.num.len() > 1 => physical("rate", RATE_EQUATION_MISO),
+            LseModel::Rate => physical("rate", RATE_EQUATION),
         };
         let mut extra = BTreeMap::new();
+        if let Some(search) = &self.delay_search {
+            extra.insert("delay_search".to_string(), search.to_json());
+        }
         extra.insert(
             "lse".to_string(),
             serde_json::json!({
@@ -111,7 +126,7 @@ impl FittedLse {
                 unstable,
                 warnings: self.warnings.clone(),
                 extra,
-                findings: Vec::new(),
+                findings: self.findings.clone(),
             },
             series: BTreeMap::new(),
         }
@@ -119,21 +134,22 @@ impl FittedLse {
 }
 
 /// One regression column: the parameter it estimates and how to undo the time scaling.
-struct Column {
+#[derive(Debug, Clone)]
+pub(crate) struct Column {
     /// Parameter name.
-    param: String,
+    pub(crate) param: String,
     /// What the regressor is, for error messages.
-    what: String,
+    pub(crate) what: String,
     /// What to do when it is a combination of the earlier columns.
-    hint: String,
+    pub(crate) hint: String,
     /// `parameter = sign * scale * theta`.
-    scale: f64,
+    pub(crate) scale: f64,
     /// Sign of the parameter relative to the regression coefficient.
-    sign: f64,
+    pub(crate) sign: f64,
 }
 
 impl Column {
-    fn new(param: &str, what: &str, hint: &str, scale: f64, sign: f64) -> Self {
+    pub(crate) fn new(param: &str, what: &str, hint: &str, scale: f64, sign: f64) -> Self {
         Column {
             param: param.to_string(),
             what: what.to_string(),
@@ -170,6 +186,7 @@ impl Lse {
             let order = match self.model {
                 LseModel::Altitude => 2,
                 LseModel::Ct => self.n,
+                LseModel::Rate => RATE_FILTER_ORDER,
             };
             let skip = transient_samples(order, self.lambda, data.sample_time);
             let short = data.segments().iter().filter(|s| s.len <= skip).count();
@@ -187,6 +204,7 @@ impl Lse {
             (LseModel::Altitude, Derivative::Svf) => self.altitude_svf(data, ctx)?,
             (LseModel::Altitude, d) => self.altitude_differences(data, d, ctx)?,
             (LseModel::Ct, _) => self.ct_svf(data, ctx)?,
+            (LseModel::Rate, _) => self.rate_svf(data, ctx)?,
         };
         if self.model == LseModel::Altitude && data.detrend != Detrend::None {
             warnings.push(
@@ -214,6 +232,7 @@ impl Lse {
         }
         warnings.append(&mut fit.warnings);
         fit.warnings = warnings;
+        checks::review(&mut fit, data.detrend != Detrend::None);
         ctx.progress(1.0, "done");
         Ok(fit)
     }
@@ -359,6 +378,8 @@ impl Lse {
             transient_samples: skip,
             sigma2: sol.sigma2,
             warnings: Vec::new(),
+            delay_search: None,
+            findings: Vec::new(),
         }
     }
 
@@ -479,6 +500,8 @@ impl Lse {
             transient_samples: skip,
             sigma2: sol.sigma2,
             warnings: Vec::new(),
+            delay_search: None,
+            findings: Vec::new(),
         })
     }
 }
@@ -535,7 +558,7 @@ fn check_rows(len: usize, skip: usize, params: usize, lambda: Option<f64>) -> Re
 
 /// [`check_rows`] over the segments of `data`: each loses its first `skip` samples to the
 /// filter transient and its last `edge` to a forward difference.
-fn check_segment_rows(
+pub(crate) fn check_segment_rows(
     data: &Dataset,
     skip: usize,
     edge: usize,
@@ -598,16 +621,18 @@ fn check_bandwidth(lambda: f64, ts: f64, warnings: &mut Vec<String>) -> Result<(
 }
 
 /// The solution with the time scaling undone: parameters in column order.
-struct Unscaled {
-    theta: Vec<f64>,
-    std: Vec<f64>,
-    covariance: Vec<Vec<f64>>,
-    condition_number: f64,
-    rows: usize,
-    sigma2: f64,
+pub(crate) struct Unscaled {
+    pub(crate) theta: Vec<f64>,
+    pub(crate) std: Vec<f64>,
+    pub(crate) covariance: Vec<Vec<f64>>,
+    pub(crate) condition_number: f64,
+    pub(crate) rows: usize,
+    pub(crate) sigma2: f64,
+    /// Residual sum of squares of the scaled regression.
+    pub(crate) sse: f64,
 }
 
-fn solve(ls: LeastSquares, columns: &[Column]) -> Result<Unscaled> {
+pub(crate) fn solve(ls: LeastSquares, columns: &[Column]) -> Result<Unscaled> {
     let sol: LsSolution = ls.finish().map_err(|e| linalg_error(e, columns))?;
     let f: Vec<f64> = columns.iter().map(|c| c.sign * c.scale).collect();
     let theta = sol.theta.iter().zip(&f).map(|(t, f)| t * f).collect();
@@ -625,10 +650,11 @@ fn solve(ls: LeastSquares, columns: &[Column]) -> Result<Unscaled> {
         condition_number: sol.condition_number,
         rows: sol.rows,
         sigma2: sol.sigma2,
+        sse: sol.sse,
     })
 }
 
-fn linalg_error(e: LinalgError, columns: &[Column]) -> Error {
+pub(crate) fn linalg_error(e: LinalgError, columns: &[Column]) -> Error {
     match e {
         LinalgError::RankDeficient { column, condition } => match columns.get(column) {
             Some(c) => Error::data(format!(

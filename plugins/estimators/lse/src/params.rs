@@ -6,8 +6,18 @@ use sysid_core::{Error, ParamKind, ParamSpec, RawParams, Result};
 use crate::ID;
 use crate::svf::MAX_ORDER;
 
-/// Default SVF bandwidth (rad/s).
+/// Default SVF bandwidth (rad/s) of the altitude and ct models.
 pub const DEFAULT_LAMBDA: f64 = 5.0;
+/// Default SVF bandwidth (rad/s) of the rate model: the band where pilots and rate controllers
+/// excite a small multirotor's body rates (1-4 Hz).
+pub const DEFAULT_RATE_LAMBDA: f64 = 20.0;
+/// Default shortest delay searched by the rate model (s).
+pub const DEFAULT_DELAY_MIN: f64 = 0.0;
+/// Default longest delay searched by the rate model (s): attitude loops of small multirotors
+/// have 10-60 ms (motor spin-up, filters, logging).
+pub const DEFAULT_DELAY_MAX: f64 = 0.1;
+/// Largest accepted `delay_min` / `delay_max` (s).
+pub const MAX_DELAY: f64 = 10.0;
 /// Default ct denominator order.
 pub const DEFAULT_N: usize = 2;
 /// Default ct numerator order.
@@ -25,6 +35,9 @@ pub enum LseModel {
     Altitude,
     /// `y^(n) + a1 y^(n-1) + .. + an y = sum_i (b0 u_i^(m) + .. + bm u_i)` (METHODS.md 0).
     Ct,
+    /// `p' = -a p + sum_i b_i u_i(t - tau) + c`: a body rate p driven by actuator commands
+    /// through a first-order lag and one pure delay, with a constant torque offset.
+    Rate,
 }
 
 impl LseModel {
@@ -33,6 +46,7 @@ impl LseModel {
         match self {
             LseModel::Altitude => "altitude",
             LseModel::Ct => "ct",
+            LseModel::Rate => "rate",
         }
     }
 }
@@ -70,9 +84,11 @@ pub fn specs() -> Vec<ParamSpec> {
             "model",
             Some("altitude"),
             ParamKind::Choice {
-                options: vec!["altitude".into(), "ct".into()],
+                options: vec!["altitude".into(), "ct".into(), "rate".into()],
             },
-            "altitude: z'' + K z' = Ku Uz - g (one input); ct: continuous transfer function of orders n, m",
+            "altitude: z'' + K z' = Ku Uz - g (one input); ct: continuous transfer function of \
+             orders n, m; rate: p' = -a p + b u(t - tau) + c with the delay searched (one or more \
+             inputs)",
         ),
         ParamSpec::new(
             "derivative",
@@ -85,13 +101,14 @@ pub fn specs() -> Vec<ParamSpec> {
         ),
         ParamSpec::new(
             "lambda",
-            Some("5"),
+            None,
             ParamKind::Float {
                 min: 0.0,
                 max: MAX_LAMBDA,
             },
             "state-variable filter bandwidth (rad/s), > 0 and below the Nyquist frequency pi/Ts; \
-             at or a little above the bandwidth of the dynamics",
+             at or a little above the bandwidth of the dynamics (default 5 for altitude and ct, \
+             20 for rate)",
         ),
         ParamSpec::new(
             "g",
@@ -120,6 +137,25 @@ pub fn specs() -> Vec<ParamSpec> {
             },
             "ct numerator order, m < n, the same for every input (model=ct only)",
         ),
+        ParamSpec::new(
+            "delay_min",
+            Some("0"),
+            ParamKind::Float {
+                min: 0.0,
+                max: MAX_DELAY,
+            },
+            "shortest input delay searched (s), at most delay_max (model=rate only)",
+        ),
+        ParamSpec::new(
+            "delay_max",
+            Some("0.1"),
+            ParamKind::Float {
+                min: 0.0,
+                max: MAX_DELAY,
+            },
+            "longest input delay searched (s), shorter than the window; delay_min = delay_max \
+             holds the delay (model=rate only)",
+        ),
     ]
 }
 
@@ -138,14 +174,19 @@ pub struct LseParams {
     pub n: Option<usize>,
     /// `m` (ct only).
     pub m: Option<usize>,
+    /// `delay_min` (s, rate only).
+    pub delay_min: Option<f64>,
+    /// `delay_max` (s, rate only).
+    pub delay_max: Option<f64>,
 }
 
 impl LseParams {
     /// Reads raw `KEY=VALUE` parameters, refusing unknown keys and values outside their range.
     pub fn from_raw(raw: &RawParams) -> Result<Self> {
         raw.check_against(ID, &specs())?;
-        let model = match raw.choice("model", &["altitude", "ct"])?.as_deref() {
+        let model = match raw.choice("model", &["altitude", "ct", "rate"])?.as_deref() {
             Some("ct") => LseModel::Ct,
+            Some("rate") => LseModel::Rate,
             _ => LseModel::Altitude,
         };
         let derivative = match raw
@@ -163,6 +204,8 @@ impl LseParams {
             g: raw.float("g", -MAX_G, MAX_G)?,
             n: raw.usize("n", MAX_ORDER)?,
             m: raw.usize("m", MAX_ORDER - 1)?,
+            delay_min: raw.float("delay_min", 0.0, MAX_DELAY)?,
+            delay_max: raw.float("delay_max", 0.0, MAX_DELAY)?,
         })
     }
 
@@ -194,18 +237,34 @@ impl LseParams {
                 ),
             ));
         }
-        let lambda = self.lambda.unwrap_or(DEFAULT_LAMBDA);
+        for (key, v) in [("delay_min", self.delay_min), ("delay_max", self.delay_max)] {
+            if let Some(v) = v
+                && !(v.is_finite() && (0.0..=MAX_DELAY).contains(&v))
+            {
+                return Err(Error::param(
+                    key,
+                    format!("{v} s is outside [0, {MAX_DELAY}] s; give the delay in seconds"),
+                ));
+            }
+            if v.is_some() && self.model != LseModel::Rate {
+                return Err(Error::param(
+                    key,
+                    format!(
+                        "{key} bounds the delay search of model=rate; model={} has no delay — \
+                         drop the key or use model=rate",
+                        self.model.as_str()
+                    ),
+                ));
+            }
+        }
+        let lambda = self.lambda.unwrap_or(match self.model {
+            LseModel::Rate => DEFAULT_RATE_LAMBDA,
+            _ => DEFAULT_LAMBDA,
+        });
         match self.model {
+            LseModel::Rate => self.check_rate(lambda),
             LseModel::Altitude => {
-                for (key, given) in [("n", self.n.is_some()), ("m", self.m.is_some())] {
-                    if given {
-                        return Err(Error::param(
-                            key,
-                            "n and m are the orders of model=ct; the altitude model has fixed \
-                             order 2 — drop the key or use model=ct",
-                        ));
-                    }
-                }
+                self.refuse_orders("the altitude model has fixed order 2")?;
                 Ok(Lse {
                     model: LseModel::Altitude,
                     derivative: self.derivative,
@@ -213,6 +272,8 @@ impl LseParams {
                     g: self.g,
                     n: 2,
                     m: 0,
+                    delay_min: 0.0,
+                    delay_max: 0.0,
                 })
             }
             LseModel::Ct => {
@@ -222,16 +283,7 @@ impl LseParams {
                         "gravity can only be held in model=altitude; drop g or use model=altitude",
                     ));
                 }
-                if self.derivative != Derivative::Svf {
-                    return Err(Error::param(
-                        "derivative",
-                        format!(
-                            "derivative={} is the paper's altitude method; model=ct is fitted on \
-                             state-variable-filtered signals only: use derivative=svf",
-                            self.derivative.as_str()
-                        ),
-                    ));
-                }
+                self.require_svf()?;
                 let n = self.n.unwrap_or(DEFAULT_N);
                 let m = self.m.unwrap_or(DEFAULT_M);
                 if n == 0 || n > MAX_ORDER {
@@ -256,9 +308,82 @@ impl LseParams {
                     g: None,
                     n,
                     m,
+                    delay_min: 0.0,
+                    delay_max: 0.0,
                 })
             }
         }
+    }
+
+    /// Refuses `n` and `m` for the templates of fixed order (`why` says which order).
+    fn refuse_orders(&self, why: &str) -> Result<()> {
+        for (key, given) in [("n", self.n.is_some()), ("m", self.m.is_some())] {
+            if given {
+                return Err(Error::param(
+                    key,
+                    format!(
+                        "n and m are the orders of model=ct; {why} — drop the key or use \
+                         model=ct"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuses the paper's difference methods for the models fitted on filtered signals only.
+    fn require_svf(&self) -> Result<()> {
+        if self.derivative == Derivative::Svf {
+            return Ok(());
+        }
+        Err(Error::param(
+            "derivative",
+            format!(
+                "derivative={} is the paper's altitude method; model={} is fitted on \
+                 state-variable-filtered signals only: use derivative=svf",
+                self.derivative.as_str(),
+                self.model.as_str()
+            ),
+        ))
+    }
+
+    /// The checks of `model=rate`: no altitude or ct keys, filtered signals, ordered delays.
+    fn check_rate(&self, lambda: f64) -> Result<Lse> {
+        if self.g.is_some() {
+            return Err(Error::param(
+                "g",
+                "gravity can only be held in model=altitude; the rate model's constant term is \
+                 c (fitted) — drop g",
+            ));
+        }
+        self.refuse_orders("the rate model is first order with a delay")?;
+        self.require_svf()?;
+        let delay_min = self.delay_min.unwrap_or(DEFAULT_DELAY_MIN);
+        let delay_max = self.delay_max.unwrap_or(DEFAULT_DELAY_MAX);
+        if delay_min > delay_max {
+            let (key, which) = match (self.delay_min.is_some(), self.delay_max.is_some()) {
+                (true, false) => ("delay_min", " (delay_max defaults to 0.1 s)"),
+                (false, true) => ("delay_max", " (delay_min defaults to 0 s)"),
+                _ => ("delay_min", ""),
+            };
+            return Err(Error::param(
+                key,
+                format!(
+                    "delay_min = {delay_min} s is above delay_max = {delay_max} s{which}; give \
+                     delay_min <= delay_max (equal values hold the delay)"
+                ),
+            ));
+        }
+        Ok(Lse {
+            model: LseModel::Rate,
+            derivative: Derivative::Svf,
+            lambda,
+            g: None,
+            n: 1,
+            m: 0,
+            delay_min,
+            delay_max,
+        })
     }
 }
 
@@ -271,6 +396,8 @@ pub struct Lse {
     pub(crate) g: Option<f64>,
     pub(crate) n: usize,
     pub(crate) m: usize,
+    pub(crate) delay_min: f64,
+    pub(crate) delay_max: f64,
 }
 
 impl Lse {
@@ -294,9 +421,15 @@ impl Lse {
         self.g
     }
 
-    /// Orders `(n, m)` (`(2, 0)` for the altitude model).
+    /// Orders `(n, m)` (`(2, 0)` for the altitude model, `(1, 0)` for the rate model).
     pub fn orders(&self) -> (usize, usize) {
         (self.n, self.m)
+    }
+
+    /// The delay search range `(delay_min, delay_max)` in seconds (rate model; `(0, 0)` for
+    /// the others).
+    pub fn delay_range(&self) -> (f64, f64) {
+        (self.delay_min, self.delay_max)
     }
 
     /// Refuses a number of inputs the model cannot take.
@@ -313,6 +446,11 @@ impl Lse {
             LseModel::Ct if n_inputs == 0 => Err(Error::arg(
                 "inputs",
                 "model=ct needs at least one input channel",
+            )),
+            LseModel::Rate if n_inputs == 0 => Err(Error::arg(
+                "inputs",
+                "model=rate needs at least one input channel (the actuator command of the axis, \
+                 e.g. the roll mix of the motor outputs)",
             )),
             _ => Ok(()),
         }
@@ -363,6 +501,28 @@ mod tests {
     fn lambda_with_a_difference_method_is_refused() {
         let err = check(&["derivative=euler", "lambda=3"]).unwrap_err();
         assert_eq!(err.field(), Some("lambda"), "{err}");
+    }
+
+    #[test]
+    fn rate_defaults_search_the_attitude_loop_delays_on_a_faster_filter() {
+        let lse = check(&["model=rate"]).unwrap();
+        assert_eq!(lse.model(), LseModel::Rate);
+        assert_eq!(lse.lambda(), DEFAULT_RATE_LAMBDA);
+        assert_eq!(lse.delay_range(), (0.0, 0.1));
+        assert_eq!(lse.orders(), (1, 0));
+    }
+
+    #[test]
+    fn delays_out_of_order_or_outside_the_rate_model_are_refused_with_their_key() {
+        let err = check(&["model=rate", "delay_min=0.2", "delay_max=0.1"]).unwrap_err();
+        assert_eq!(err.field(), Some("delay_min"), "{err}");
+        let err = check(&["model=rate", "delay_min=0.3"]).unwrap_err();
+        assert!(err.to_string().contains("defaults to 0.1"), "{err}");
+        assert_eq!(
+            check(&["delay_max=0.1"]).unwrap_err().field(),
+            Some("delay_max")
+        );
+        assert!(check(&["model=rate", "delay_min=0.05", "delay_max=0.05"]).is_ok());
     }
 
     #[test]

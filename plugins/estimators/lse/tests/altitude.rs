@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{G, K, KU, altitude_flight, rel};
+use common::{G, K, KU, altitude_flight, altitude_flight_with, rel, write_csv};
 use sysid_core::{Estimator, FitContext, FitReport, Model, RawParams};
 use sysid_lse::{Derivative, LseEstimator, LseParams};
 
@@ -147,7 +147,7 @@ fn fitted_altitude_model_predicts_the_flight() {
     assert_eq!(ph.dynamics.den.len(), 3);
     assert!(rel(-ph.forcing, G) < 0.01, "forcing {}", ph.forcing);
     assert_eq!(fitted.estimator, "lse");
-    assert_eq!(fitted.estimator_version, 1);
+    assert_eq!(fitted.estimator_version, 2);
     // Poles of s^2 + K s: 0 and -K.
     let poles = &fitted.diagnostics.poles;
     assert_eq!(poles.len(), 2);
@@ -194,18 +194,59 @@ fn svf_matches_the_python_oracle_on_the_same_flight() {
 }
 
 #[test]
+fn negative_drag_is_an_unstable_model_finding_with_its_time_constant() {
+    // K = -0.3: the vertical speed diverges with time constant 1/|K| = 3.33 s (20 s of it).
+    let data = altitude_flight_with(3, 1000, TS, NOISE, -0.3, KU, G);
+    let f = fit(&[], &data);
+    let k = f.value("K").unwrap();
+    eprintln!("K = {k:.4}, findings {:?}", f.findings);
+    assert!(rel(k, -0.3) < 0.02, "K = {k}");
+    assert_eq!(f.findings.len(), 1, "{:?}", f.findings);
+    assert_eq!(f.findings[0].code, "unstable_model");
+    assert!(
+        f.findings[0].message.contains("exp(t / 3.33"),
+        "{}",
+        f.findings[0].message
+    );
+    let fitted = LseEstimator
+        .fit(&data, &RawParams::new(), &FitContext::default())
+        .unwrap();
+    assert!(fitted.diagnostics.unstable);
+    assert_eq!(fitted.diagnostics.findings, f.findings);
+}
+
+#[test]
+fn pwm_offset_makes_g_the_intercept_and_the_warning_gives_the_zero_thrust_command() {
+    // A command that is 1000 at zero thrust: z'' + K z' = Ku (Uz - 1000) - g, so the fitted
+    // constant is g + 1000 Ku = 25.744.
+    let data = altitude_flight_with(1, N, TS, NOISE, K, KU, G + 1000.0 * KU);
+    let f = fit(&[], &data);
+    let g = f.value("g").unwrap();
+    assert!(rel(g, G + 1000.0 * KU) < 0.01, "g = {g}");
+    assert!(rel(f.value("Ku").unwrap(), KU) < 0.01);
+    let w = f
+        .warnings
+        .iter()
+        .find(|w| w.contains("is not gravity"))
+        .unwrap_or_else(|| panic!("{:?}", f.warnings));
+    eprintln!("{w}");
+    // Observed g = 25.714 and U0 = 995.4; the truth is 996.1 = (25.744 - 9.80665) / 0.016,
+    // not 1000, because the paper's model took g = 9.744, not standard gravity.
+    assert!(w.contains("U0 = (g - 9.80665)/Ku = 995.4"), "{w}");
+    assert!(w.contains("accelerometer"), "{w}");
+    assert!(f.findings.is_empty(), "{:?}", f.findings);
+    // With gravity held there is no intercept to explain.
+    assert!(
+        fit(&["g=9.81"], &data)
+            .warnings
+            .iter()
+            .all(|w| !w.contains("is not gravity"))
+    );
+}
+
+#[test]
 #[ignore = "writes the CSV the oracle constants above were computed from"]
 fn dump_flight_for_the_oracle() {
     let data = altitude_flight(1, N, TS, NOISE);
-    let path = std::env::var("LSE_ORACLE_CSV").unwrap_or_else(|_| "/tmp/lse_flight.csv".into());
-    let mut s = String::from("t,u,y\n");
-    for k in 0..data.len() {
-        s.push_str(&format!(
-            "{:.17e},{:.17e},{:.17e}\n",
-            data.time(k),
-            data.inputs[0][k],
-            data.output[k]
-        ));
-    }
-    std::fs::write(&path, s).unwrap();
+    write_csv(&data, "/tmp/lse_flight.csv");
 }

@@ -12,14 +12,26 @@ fn raw(pairs: &[&str]) -> RawParams {
 }
 
 #[test]
-fn registry_lists_lse_version_one_with_its_parameter_table() {
+fn registry_lists_lse_version_two_with_its_parameter_table() {
     let list = estimators();
     assert_eq!(list.len(), 1);
     let info = list[0].info();
     assert_eq!(info.id, "lse");
-    assert_eq!(info.version, 1);
+    assert_eq!(info.version, 2);
     let names: Vec<&str> = info.params.iter().map(|p| p.name.as_str()).collect();
-    assert_eq!(names, ["model", "derivative", "lambda", "g", "n", "m"]);
+    assert_eq!(
+        names,
+        [
+            "model",
+            "derivative",
+            "lambda",
+            "g",
+            "n",
+            "m",
+            "delay_min",
+            "delay_max"
+        ]
+    );
 }
 
 #[test]
@@ -46,6 +58,24 @@ fn out_of_range_values_name_their_key() {
         (&["m=1"][..], "m"),
         (&["derivative=central", "lambda=2"][..], "lambda"),
         (&["model=arx"][..], "model"),
+        (&["model=rate", "delay_min=-0.01"][..], "delay_min"),
+        (&["model=rate", "delay_max=11"][..], "delay_max"),
+        (&["model=rate", "delay_max=nan"][..], "delay_max"),
+        (
+            &["model=rate", "delay_min=0.08", "delay_max=0.05"][..],
+            "delay_min",
+        ),
+        (
+            &["model=rate", "delay_max=0.01", "delay_min=0.05"][..],
+            "delay_min",
+        ),
+        (&["model=rate", "delay_min=0.2"][..], "delay_min"),
+        (&["model=rate", "g=9.81"][..], "g"),
+        (&["model=rate", "n=2"][..], "n"),
+        (&["model=rate", "derivative=central"][..], "derivative"),
+        (&["model=rate", "lambda=0"][..], "lambda"),
+        (&["delay_max=0.1"][..], "delay_max"),
+        (&["model=ct", "delay_min=0"][..], "delay_min"),
     ] {
         let err = LseEstimator.check_params(&raw(pairs), 1).unwrap_err();
         assert_eq!(err.field(), Some(key), "{pairs:?}: {err}");
@@ -179,5 +209,71 @@ fn cancelled_fit_stops_with_cancelled() {
     let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
     let ctx = FitContext::new(flag, None, 0);
     let err = LseEstimator.fit(&d, &RawParams::new(), &ctx).unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::Cancelled);
+}
+
+#[test]
+fn rate_needs_an_input_and_takes_several() {
+    let rate = raw(&["model=rate"]);
+    let err = LseEstimator.check_params(&rate, 0).unwrap_err();
+    assert!(err.to_string().contains("at least one input"), "{err}");
+    assert!(LseEstimator.check_params(&rate, 3).is_ok());
+}
+
+#[test]
+fn delay_search_longer_than_the_window_is_refused_naming_delay_max() {
+    // 2 s of data: a delay of 2 s cannot be searched; 1.9 s leaves no rows after the filter
+    // transient (0.5 s at lambda = 20).
+    let d = altitude_flight(1, 101, 0.02, 0.0);
+    for max in ["2", "5", "1.9"] {
+        let err = LseEstimator
+            .fit(
+                &d,
+                &raw(&["model=rate", &format!("delay_max={max}")]),
+                &FitContext::default(),
+            )
+            .unwrap_err();
+        eprintln!("delay_max={max}: {err}");
+        assert_eq!(err.field(), Some("delay_max"), "{err}");
+        assert_eq!(err.kind(), ErrorKind::InvalidArgument);
+        assert!(err.to_string().contains("window"), "{err}");
+    }
+    assert!(
+        LseEstimator
+            .fit(
+                &d,
+                &raw(&["model=rate", "delay_max=0.5"]),
+                &FitContext::default()
+            )
+            .is_ok()
+    );
+}
+
+#[test]
+fn constant_command_is_refused_for_the_rate_model_too() {
+    let d = altitude_flight(1, 1000, 0.02, 0.003);
+    let flat = Dataset::new(
+        0.02,
+        vec![vec![5.0; 1000]],
+        d.output,
+        vec!["u".into()],
+        "p".into(),
+    )
+    .unwrap();
+    let err = LseEstimator
+        .fit(&flat, &raw(&["model=rate"]), &FitContext::default())
+        .unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::FailedPrecondition);
+    assert!(err.to_string().contains("does not excite"), "{err}");
+}
+
+#[test]
+fn cancelled_rate_fit_stops_with_cancelled() {
+    let d = altitude_flight(1, 1000, 0.02, 0.0);
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let ctx = FitContext::new(flag, None, 0);
+    let err = LseEstimator
+        .fit(&d, &raw(&["model=rate"]), &ctx)
+        .unwrap_err();
     assert_eq!(err.kind(), ErrorKind::Cancelled);
 }

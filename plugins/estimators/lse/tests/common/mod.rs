@@ -94,3 +94,100 @@ pub fn simulate_tf(num: &[f64], den: &[f64], u: &[f64], ts: f64) -> Vec<f64> {
 pub fn rel(est: f64, truth: f64) -> f64 {
     (est - truth).abs() / truth.abs()
 }
+
+/// A body rate `p' = -a p + sum_i b_i u_i(t - tau) + c` driven by held commands, integrated
+/// exactly: the delayed commands switch `tau` after the samples, so every period is two exact
+/// sub-steps of the first-order lag. Commands before the first sample equal the first sample;
+/// the rate starts at `p0`. Returns the noise-free rate.
+pub fn simulate_rate(
+    a: f64,
+    b: &[f64],
+    c: f64,
+    tau: f64,
+    inputs: &[Vec<f64>],
+    ts: f64,
+    p0: f64,
+) -> Vec<f64> {
+    let n = inputs[0].len();
+    let x = tau / ts;
+    let d = x.floor() as usize;
+    let frac = x - d as f64;
+    let relax = |p: f64, v: f64, h: f64| {
+        // Exact over h with the right-hand side's forcing v held.
+        let e = (-a * h).exp();
+        p * e + v * (1.0 - e) / a
+    };
+    let at = |u: &[f64], k: usize, back: usize| u[k.saturating_sub(back)];
+    let mut p = p0;
+    let mut y = Vec::with_capacity(n);
+    for k in 0..n {
+        y.push(p);
+        let before: f64 = b
+            .iter()
+            .zip(inputs)
+            .map(|(b, u)| b * at(u, k, d + 1))
+            .sum::<f64>()
+            + c;
+        let after: f64 = b
+            .iter()
+            .zip(inputs)
+            .map(|(b, u)| b * at(u, k, d))
+            .sum::<f64>()
+            + c;
+        if frac > 0.0 {
+            p = relax(p, before, frac * ts);
+        }
+        p = relax(p, after, (1.0 - frac) * ts);
+    }
+    y
+}
+
+/// A rate flight from rest: commands held for 60-240 ms at random levels in `[-30, 30]`
+/// around 5, one per gain in `b`, the rate of [`simulate_rate`] measured with Gaussian gyro
+/// noise of `noise`.
+#[allow(clippy::too_many_arguments)]
+pub fn rate_flight(
+    seed: u64,
+    n: usize,
+    ts: f64,
+    a: f64,
+    b: &[f64],
+    c: f64,
+    tau: f64,
+    noise: f64,
+) -> Dataset {
+    let mut rng = Rng::new(seed);
+    let hold = ((0.06 / ts).round() as usize).max(1);
+    let inputs: Vec<Vec<f64>> = b
+        .iter()
+        .map(|_| held_random(&mut rng, n, 5.0, 30.0, hold))
+        .collect();
+    let p = simulate_rate(a, b, c, tau, &inputs, ts, 0.0);
+    let y: Vec<f64> = p.iter().map(|v| v + noise * rng.normal()).collect();
+    let names = (1..=b.len())
+        .map(|i| {
+            if b.len() == 1 {
+                "u".to_string()
+            } else {
+                format!("u{i}")
+            }
+        })
+        .collect();
+    Dataset::new(ts, inputs, y, names, "p".into()).unwrap()
+}
+
+/// Writes `t,u,y` of a one-input dataset as CSV with 17 significant digits, for the Python
+/// oracles; to `LSE_ORACLE_CSV` when set, else to `default_path`.
+pub fn write_csv(data: &Dataset, default_path: &str) {
+    let path = std::env::var("LSE_ORACLE_CSV").unwrap_or_else(|_| default_path.into());
+    let mut s = String::from("t,u,y\n");
+    for k in 0..data.len() {
+        s.push_str(&format!(
+            "{:.17e},{:.17e},{:.17e}\n",
+            data.time(k),
+            data.inputs[0][k],
+            data.output[k]
+        ));
+    }
+    std::fs::write(&path, s).unwrap();
+}
