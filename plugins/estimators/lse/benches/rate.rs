@@ -1,5 +1,6 @@
 //! The rate template's delay search on 10^5 samples (400 Hz, about 4 minutes), beside one solve
-//! at a held delay, the search's unit: their ratio is the cost of the search in solves.
+//! at a held delay, the search's unit: their ratio is the cost of the search in solves. The
+//! same search with a reference (two-stage least squares, three passes per solve).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -46,6 +47,12 @@ fn lse(pairs: &[&str]) -> sysid_lse::Lse {
 
 fn bench(c: &mut Criterion) {
     let data = dataset(100_000);
+    // Open loop, so the command itself is a valid reference: the instruments' cost without
+    // changing the data.
+    let with_reference = data
+        .clone()
+        .with_reference("r", data.inputs[0].clone())
+        .expect("reference");
     let ctx = FitContext::default();
     let search = lse(&["model=rate"]);
     let held = lse(&["model=rate", "delay_min=0.044", "delay_max=0.044"]);
@@ -57,6 +64,9 @@ fn bench(c: &mut Criterion) {
     });
     group.bench_function("rate_held_delay_1e5", |b| {
         b.iter(|| black_box(held.fit(black_box(&data), &ctx).expect("fit")))
+    });
+    group.bench_function("rate_two_stage_search_1e5", |b| {
+        b.iter(|| black_box(search.fit(black_box(&with_reference), &ctx).expect("fit")))
     });
     group.finish();
 }

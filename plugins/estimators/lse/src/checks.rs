@@ -86,15 +86,30 @@ fn rate(fit: &mut FittedLse) {
         return;
     };
     if a < 0.0 {
+        let reference = fit.delay_search.as_ref().and_then(|d| d.reference.clone());
+        let why = match (reference, fit.std("a")) {
+            (Some(r), Some(sa)) => format!(
+                "The fit already took its instruments from the reference `{r}`, so this is \
+                 not the feedback bias: with a standard error of {sa:.3} the data {} the pole \
+                 (a short window, or excitation far above the pole, leaves it undetermined)",
+                if sa >= a.abs() {
+                    "do not determine"
+                } else {
+                    "do determine"
+                }
+            ),
+            _ => "On closed-loop data (a rate controller flying the vehicle) the equation \
+                  error is correlated with the command through the feedback, which biases a \
+                  and b: give the loop's reference (the rate target) or fit the frequency \
+                  response in the coherent band"
+                .to_string(),
+        };
         fit.findings.push(Reason::new(
             code::UNSTABLE_MODEL,
             format!(
                 "a = {a:.4} 1/s < 0: the fitted rate dynamics are unstable, a rate disturbance \
                  grows as exp(t / {:.3} s) instead of decaying with time constant 1/a; an \
-                 airframe has rate damping. On closed-loop data (a rate controller flying the \
-                 vehicle) the equation error is correlated with the command through the \
-                 feedback, which biases a and b: give the loop's reference (the rate target) or \
-                 fit the frequency response in the coherent band",
+                 airframe has rate damping. {why}",
                 1.0 / a.abs()
             ),
         ));

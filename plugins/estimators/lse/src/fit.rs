@@ -12,7 +12,7 @@ use sysid_core::{
 use sysid_linalg::{LeastSquares, LinalgError, LsSolution};
 
 use crate::checks;
-use crate::params::{Derivative, Lse, LseModel};
+use crate::params::{Derivative, Instrument, Lse, LseModel};
 use crate::rate::{DelaySearch, RATE_EQUATION, RATE_EQUATION_MISO, RATE_FILTER_ORDER};
 use crate::svf::{Hold, MAX_ORDER, Svf, SvfState, transient_samples};
 use crate::{ID, VERSION};
@@ -206,6 +206,24 @@ impl Lse {
             (LseModel::Ct, _) => self.ct_svf(data, ctx)?,
             (LseModel::Rate, _) => self.rate_svf(data, ctx)?,
         };
+        if let Some(name) = &data.reference_name {
+            let used = self.model == LseModel::Rate && self.instrument == Instrument::Auto;
+            if !used {
+                warnings.push(format!(
+                    "the dataset's reference `{name}` is not used: {}; a fit of closed-loop \
+                     data without it is biased by the feedback",
+                    if self.model == LseModel::Rate {
+                        "instrument=none asks for plain least squares".to_string()
+                    } else {
+                        format!(
+                            "only model=rate takes instruments from it, model={} is plain \
+                             least squares",
+                            self.model.as_str()
+                        )
+                    }
+                ));
+            }
+        }
         if self.model == LseModel::Altitude && data.detrend != Detrend::None {
             warnings.push(
                 "the data were detrended: Uz and z lost their offsets, so g is not gravity \
@@ -628,12 +646,15 @@ pub(crate) struct Unscaled {
     pub(crate) condition_number: f64,
     pub(crate) rows: usize,
     pub(crate) sigma2: f64,
-    /// Residual sum of squares of the scaled regression.
-    pub(crate) sse: f64,
 }
 
 pub(crate) fn solve(ls: LeastSquares, columns: &[Column]) -> Result<Unscaled> {
     let sol: LsSolution = ls.finish().map_err(|e| linalg_error(e, columns))?;
+    Ok(unscale(sol, columns))
+}
+
+/// A solution in the columns' scaled units turned into the parameters'.
+pub(crate) fn unscale(sol: LsSolution, columns: &[Column]) -> Unscaled {
     let f: Vec<f64> = columns.iter().map(|c| c.sign * c.scale).collect();
     let theta = sol.theta.iter().zip(&f).map(|(t, f)| t * f).collect();
     let std = sol.std.iter().zip(&f).map(|(s, f)| s * f.abs()).collect();
@@ -643,15 +664,14 @@ pub(crate) fn solve(ls: LeastSquares, columns: &[Column]) -> Result<Unscaled> {
         .zip(&f)
         .map(|(row, fi)| row.iter().zip(&f).map(|(c, fj)| c * fi * fj).collect())
         .collect();
-    Ok(Unscaled {
+    Unscaled {
         theta,
         std,
         covariance,
         condition_number: sol.condition_number,
         rows: sol.rows,
         sigma2: sol.sigma2,
-        sse: sol.sse,
-    })
+    }
 }
 
 pub(crate) fn linalg_error(e: LinalgError, columns: &[Column]) -> Error {

@@ -32,7 +32,10 @@
 //!
 //!   one solve per candidate delay, tau the one with the smallest equation error, searched on
 //!   a grid of `delay_min..delay_max` in steps of the sample time (at most 201 delays) and
-//!   refined between grid points; one delay for all inputs (see [`rate`]). Reported as `a`,
+//!   refined between grid points; one delay for all inputs (see [`rate`]). With a closed-loop
+//!   reference in the dataset (`--reference`, e.g. the rate target `RATE/RDes`) every solve is
+//!   two-stage least squares with instruments from the filtered reference, which removes the
+//!   feedback bias (`instrument=none` turns it off). Reported as `a`,
 //!   `b` (`b[<input>]` with several inputs), `c`, `tau` and as a
 //!   [`sysid_core::Model::Physical`] of template `rate` with the dynamics
 //!   `b / (s + a) e^(-tau s)` and the forcing `c`, plus `diagnostics.delay_search` (the cost of
@@ -65,12 +68,15 @@
 //! | `m` | 0 | ct numerator order, the same for every input; ct only | 0..=n-1 |
 //! | `delay_min` | 0 | shortest delay searched (s); rate only | [0, 10], at most `delay_max` |
 //! | `delay_max` | 0.1 | longest delay searched (s), attitude loops have 10-60 ms; `delay_min = delay_max` holds the delay; rate only | [0, 10], shorter than the window |
+//! | `instrument` | `auto` | `auto`: instruments from the dataset's reference when it has one; `none`: plain least squares; rate only | `auto\|none` |
 //!
 //! Errors: unknown keys, values out of range, bad combinations (`g` or `derivative=euler` with
 //! ct or rate, `n`/`m` with altitude or rate, delays with altitude or ct, `lambda` with a
-//! difference method, `m >= n`, `delay_min > delay_max`); altitude with other than one input,
+//! difference method, `m >= n`, `delay_min > delay_max`, `instrument` outside rate); altitude
+//! with other than one input,
 //! rate or ct without one; a delay search reaching back as far as the window (naming
-//! `delay_max`); too few samples for the filter transient and the parameters; a constant
+//! `delay_max`); a reference that cannot serve as an instrument (constant, or too slow for the
+//! lags); too few samples for the filter transient and the parameters; a constant
 //! input, or a regressor that is numerically a combination of the others (the message names it
 //! and says what to do); `lambda` at or above the Nyquist frequency `pi/Ts` (a warning above a
 //! quarter of it); cancellation.
@@ -93,10 +99,11 @@
 //! estimate, [`rate`]); a held delay has none.
 //!
 //! What it is not: no recursive estimation (that is `sysid-cia`), no noise model, no
-//! closed-loop correction: on data flown by a controller the equation error is correlated with
-//! the command and every model here is biased (the findings say what that looks like); ct data
-//! should be detrended (no constant term) and the altitude model wants raw (undetrended) data
-//! for a physical g.
+//! closed-loop correction outside the rate model's instruments: on data flown by a controller
+//! the equation error is correlated with the command and the altitude and ct fits are biased
+//! (the findings say what that looks like; a reference they cannot use is warned about); ct
+//! data should be detrended (no constant term) and the altitude model wants raw
+//! (undetrended) data for a physical g.
 
 pub mod checks;
 pub mod fit;
@@ -110,7 +117,7 @@ mod segment_tests;
 use sysid_core::{Dataset, Estimator, EstimatorInfo, FitContext, FittedModel, RawParams, Result};
 
 pub use fit::{ALTITUDE_EQUATION, FittedLse};
-pub use params::{Derivative, Lse, LseModel, LseParams, specs};
+pub use params::{Derivative, Instrument, Lse, LseModel, LseParams, specs};
 pub use rate::{DelaySearch, RATE_EQUATION, RATE_EQUATION_MISO};
 
 /// Estimator id.

@@ -51,6 +51,27 @@ impl LseModel {
     }
 }
 
+/// Whether the rate model uses the dataset's reference as an instrument.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Instrument {
+    /// Two-stage least squares with instruments from the reference when the dataset has one,
+    /// plain least squares otherwise.
+    #[default]
+    Auto,
+    /// Plain least squares, reference or not.
+    None,
+}
+
+impl Instrument {
+    /// The word used in `instrument=`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Instrument::Auto => "auto",
+            Instrument::None => "none",
+        }
+    }
+}
+
 /// How the derivatives in the regression are obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Derivative {
@@ -156,6 +177,15 @@ pub fn specs() -> Vec<ParamSpec> {
             "longest input delay searched (s), shorter than the window; delay_min = delay_max \
              holds the delay (model=rate only)",
         ),
+        ParamSpec::new(
+            "instrument",
+            Some("auto"),
+            ParamKind::Choice {
+                options: vec!["auto".into(), "none".into()],
+            },
+            "auto: with a closed-loop reference in the dataset, two-stage least squares with \
+             instruments from it (no feedback bias); none: plain least squares (model=rate only)",
+        ),
     ]
 }
 
@@ -178,6 +208,8 @@ pub struct LseParams {
     pub delay_min: Option<f64>,
     /// `delay_max` (s, rate only).
     pub delay_max: Option<f64>,
+    /// `instrument` (rate only).
+    pub instrument: Option<Instrument>,
 }
 
 impl LseParams {
@@ -206,6 +238,11 @@ impl LseParams {
             m: raw.usize("m", MAX_ORDER - 1)?,
             delay_min: raw.float("delay_min", 0.0, MAX_DELAY)?,
             delay_max: raw.float("delay_max", 0.0, MAX_DELAY)?,
+            instrument: match raw.choice("instrument", &["auto", "none"])?.as_deref() {
+                Some("none") => Some(Instrument::None),
+                Some(_) => Some(Instrument::Auto),
+                None => None,
+            },
         })
     }
 
@@ -257,6 +294,16 @@ impl LseParams {
                 ));
             }
         }
+        if self.instrument.is_some() && self.model != LseModel::Rate {
+            return Err(Error::param(
+                "instrument",
+                format!(
+                    "instrument chooses how model=rate treats a closed-loop reference; \
+                     model={} is plain least squares — drop the key or use model=rate",
+                    self.model.as_str()
+                ),
+            ));
+        }
         let lambda = self.lambda.unwrap_or(match self.model {
             LseModel::Rate => DEFAULT_RATE_LAMBDA,
             _ => DEFAULT_LAMBDA,
@@ -274,6 +321,7 @@ impl LseParams {
                     m: 0,
                     delay_min: 0.0,
                     delay_max: 0.0,
+                    instrument: Instrument::None,
                 })
             }
             LseModel::Ct => {
@@ -310,6 +358,7 @@ impl LseParams {
                     m,
                     delay_min: 0.0,
                     delay_max: 0.0,
+                    instrument: Instrument::None,
                 })
             }
         }
@@ -383,6 +432,7 @@ impl LseParams {
             m: 0,
             delay_min,
             delay_max,
+            instrument: self.instrument.unwrap_or_default(),
         })
     }
 }
@@ -398,6 +448,7 @@ pub struct Lse {
     pub(crate) m: usize,
     pub(crate) delay_min: f64,
     pub(crate) delay_max: f64,
+    pub(crate) instrument: Instrument,
 }
 
 impl Lse {
@@ -430,6 +481,11 @@ impl Lse {
     /// the others).
     pub fn delay_range(&self) -> (f64, f64) {
         (self.delay_min, self.delay_max)
+    }
+
+    /// Whether the rate model may use a reference as an instrument.
+    pub fn instrument(&self) -> Instrument {
+        self.instrument
     }
 
     /// Refuses a number of inputs the model cannot take.

@@ -37,17 +37,34 @@
 //! equation errors, so read them as lower bounds.
 //!
 //! Closed loop. With a controller flying the vehicle, the commands respond to the disturbances
-//! that drive the equation error, and the solve is biased (on log171's ACRO roll it gives an
-//! unstable a and a gain several times too small); [`crate::checks`] says so when a or b comes
-//! out negative.
+//! that drive the equation error, and least squares is biased (on log171's ACRO roll it gives
+//! an unstable a and a gain nine times too small; [`crate::checks`] says so when a or b comes
+//! out negative). The loop's external input r (the dataset's reference: a rate target, a pilot
+//! stick) drives the commands but not the disturbances, so functions of it are instruments:
+//!
+//! ```text
+//! z = [F[r](t - l_0), .., F[r](t - l_m), s F[r](t) / lambda, F[1]]
+//! l_j = j L / m,  m = n_inputs + 1,  L = max(delay_max, m Ts)
+//! ```
+//!
+//! two more instruments than regressors, fixed for every candidate delay. Each solve is then
+//! two-stage least squares, both stages QR solves: regress every column of X (and Y) on z,
+//! `X^ = P_z X`, then `theta = argmin |P_z Y - X^ theta|^2`. The cost of a delay is that
+//! stage's residual, `|P_z (Y - X theta)|^2 / rows` (the part of the equation error the
+//! instruments still explain: zero in expectation at the true delay; an exactly identified
+//! solve would make it zero for every delay, hence the two extra instruments). The standard
+//! errors are `sigma2 (X^T P_z X)^-1` with sigma2 from the equation error itself (one more
+//! pass at the estimate). Consistent, with the disturbances as its variance: on the simulated
+//! loop of [`sysid_core::signal::ClosedLoop`] it recovers the plant exactly without
+//! turbulence and within 2 % (gain) and 1.2 samples (delay) over 480 s with it.
 
 use sysid_core::{Dataset, Error, FitContext, Parameter, Result, TransferFunction};
 use sysid_linalg::{LeastSquares, LinalgError};
 
 use crate::fit::{
-    CHECK_EVERY, Column, FittedLse, Unscaled, check_segment_rows, linalg_error, solve,
+    CHECK_EVERY, Column, FittedLse, Unscaled, check_segment_rows, linalg_error, unscale,
 };
-use crate::params::{Derivative, Lse, LseModel};
+use crate::params::{Derivative, Instrument, Lse, LseModel};
 use crate::svf::{Hold, Svf, SvfState, transient_samples};
 
 /// The equation of the rate template with one input, as reported.
@@ -73,7 +90,8 @@ pub struct DelaySearch {
     /// Candidate delays of the grid (s), `delay_min` up to `delay_max`.
     pub grid: Vec<f64>,
     /// Cost of each grid delay: the mean squared equation error of the filtered regression in
-    /// the output's units per second squared (`(rad/s^2)^2` for a body rate in rad/s).
+    /// the output's units per second squared (`(rad/s^2)^2` for a body rate in rad/s); with
+    /// instruments, that of its projection on the instruments (the two-stage criterion).
     pub cost: Vec<f64>,
     /// Grid step (s): the sample time, or a coarser even step for long ranges.
     pub step: f64,
@@ -87,6 +105,11 @@ pub struct DelaySearch {
     pub at_bound: Option<&'static str>,
     /// True when `delay_min = delay_max`: the delay was held, not searched.
     pub held: bool,
+    /// The closed loop's reference the solves took their instruments from (two-stage least
+    /// squares); `None` for plain least squares.
+    pub reference: Option<String>,
+    /// Lags of the filtered reference among the instruments (s); empty without a reference.
+    pub instrument_lags: Vec<f64>,
 }
 
 impl DelaySearch {
@@ -102,6 +125,13 @@ impl DelaySearch {
             "evaluations": self.evaluations,
             "at_bound": self.at_bound,
             "held": self.held,
+            "method": if self.reference.is_some() {
+                "two_stage_least_squares"
+            } else {
+                "least_squares"
+            },
+            "reference": self.reference,
+            "instrument_lags_s": self.instrument_lags,
         })
     }
 }
@@ -121,6 +151,63 @@ fn split_delay(tau: f64, ts: f64) -> (usize, f64) {
     (d as usize, frac)
 }
 
+/// A held signal delayed by `d` whole samples and a fraction `frac` of one, through the
+/// rate template's filter.
+struct Delayed {
+    f: Svf,
+    d: usize,
+    frac: f64,
+}
+
+impl Delayed {
+    fn new(lambda: f64, ts: f64, tau: f64) -> Result<Self> {
+        let (d, frac) = split_delay(tau, ts);
+        Ok(Delayed {
+            f: Svf::delayed(RATE_FILTER_ORDER, lambda, ts, frac)?,
+            d,
+            frac,
+        })
+    }
+
+    /// Writes the filtered delayed signal at sample k into `out` (when given) and advances the
+    /// state to k + 1. Before the segment's first sample `a` the signal is taken as its value
+    /// there: a transient that the rows' lead covers.
+    #[inline]
+    fn advance(&self, st: &mut SvfState, u: &[f64], k: usize, a: usize, out: Option<&mut [f64]>) {
+        let at = |back: usize| if k >= a + back { u[k - back] } else { u[a] };
+        let (prev, cur) = (at(self.d + 1), at(self.d));
+        if let Some(out) = out {
+            // The value in force at t_k: u(k-d-1) while the fraction runs.
+            self.f
+                .outputs(st, if self.frac > 0.0 { prev } else { cur }, out);
+        }
+        self.f.step(st, prev, cur);
+    }
+}
+
+/// Instruments of the two-stage least squares: the closed loop's reference, filtered like the
+/// other signals, at fixed lags, its filtered derivative and the constant.
+struct Instruments<'a> {
+    reference: &'a [f64],
+    name: String,
+    /// Lags of the filtered reference (s), the first 0.
+    lags: Vec<f64>,
+}
+
+impl Instruments<'_> {
+    /// Instruments per row: the lags, the derivative at lag 0, the constant.
+    fn count(&self) -> usize {
+        self.lags.len() + 2
+    }
+}
+
+/// What receives the rows: (regressors, regressand, instruments).
+type RowSink<'s> = dyn FnMut(&[f64], f64, &[f64]) + 's;
+
+/// A solve at one delay: the solution and its cost, or the linear-algebra failure of the last
+/// stage (for the caller to name).
+type Solved = std::result::Result<(Unscaled, f64), LinalgError>;
+
 /// The regression of one fit: filters, rows and columns shared by every candidate delay.
 struct Problem<'a> {
     data: &'a Dataset,
@@ -130,25 +217,42 @@ struct Problem<'a> {
     /// Filter of the constant 1 (held).
     fc: Svf,
     /// Samples each segment loses before its first row: filter transient plus the delay's
-    /// reach back.
+    /// (and the instruments' lags') reach back.
     lead: usize,
     /// Columns a, b.., c.
     columns: Vec<Column>,
+    /// Two-stage least squares with these instruments; plain least squares without.
+    iv: Option<Instruments<'a>>,
 }
 
 impl Problem<'_> {
-    /// Streams the rows at delay `tau` into a solver; with `jacobian = Some(b)` (the physical
-    /// gains) a last column holds the derivative of the model with respect to tau (s), so the
-    /// solve's covariance is the joint one of `(a, b.., c, tau)` (Gauss-Newton at the estimate).
-    fn rows(&self, tau: f64, jacobian: Option<&[f64]>, ctx: &FitContext) -> Result<LeastSquares> {
+    /// Hands every row at delay `tau` to `sink` as (regressors, regressand, instruments); with
+    /// `jacobian = Some(b)` (the physical gains) a last regressor holds the derivative of the
+    /// model with respect to tau (s), so that the solve's covariance is the joint one of
+    /// `(a, b.., c, tau)` (Gauss-Newton at the estimate). The instruments are empty without a
+    /// reference.
+    fn stream(
+        &self,
+        tau: f64,
+        jacobian: Option<&[f64]>,
+        ctx: &FitContext,
+        sink: &mut RowSink<'_>,
+    ) -> Result<()> {
         let data = self.data;
         let ts = data.sample_time;
-        let (d, frac) = split_delay(tau, ts);
-        let fu = Svf::delayed(RATE_FILTER_ORDER, self.lambda, ts, frac)?;
+        let fu = Delayed::new(self.lambda, ts, tau)?;
+        let fr = match &self.iv {
+            Some(iv) => iv
+                .lags
+                .iter()
+                .map(|l| Delayed::new(self.lambda, ts, *l))
+                .collect::<Result<Vec<_>>>()?,
+            None => Vec::new(),
+        };
         let ni = data.n_inputs();
         let width = self.columns.len() + usize::from(jacobian.is_some());
-        let mut ls = LeastSquares::new(width);
         let mut phi = vec![0.0; width];
+        let mut z = vec![0.0; self.iv.as_ref().map_or(0, Instruments::count)];
         let (mut op, mut oc, mut ou) = ([0.0; 3], [0.0; 3], [0.0; 3]);
         let y = &data.output;
         let mut count = 0usize;
@@ -157,9 +261,7 @@ impl Problem<'_> {
             let mut sp = SvfState::default();
             let mut sc = SvfState::default();
             let mut su = vec![SvfState::default(); ni];
-            // Before the segment the command is taken as its first value: a transient that the
-            // `lead` samples cover.
-            let at = |k: usize, back: usize| if k >= a + back { k - back } else { a };
+            let mut sr = vec![SvfState::default(); fr.len()];
             for k in a..b {
                 count += 1;
                 if count.is_multiple_of(CHECK_EVERY) {
@@ -170,18 +272,27 @@ impl Problem<'_> {
                 self.fc.outputs(&sc, 1.0, &mut oc);
                 let mut dmodel = 0.0;
                 for (i, (u, st)) in data.inputs.iter().zip(su.iter_mut()).enumerate() {
-                    let prev = u[at(k, d + 1)];
-                    let cur = u[at(k, d)];
+                    fu.advance(st, u, k, a, keep.then_some(&mut ou[..]));
                     if keep {
-                        // The value in force at t_k: u(k-d-1) while the fraction runs.
-                        fu.outputs(st, if frac > 0.0 { prev } else { cur }, &mut ou);
                         phi[1 + i] = ou[0];
                         if let Some(gains) = jacobian {
                             // d/dtau of (b/lambda) f0[u](t - tau) = -b f1[u](t - tau).
                             dmodel -= gains[i] * ou[1];
                         }
                     }
-                    fu.step(st, prev, cur);
+                }
+                if let Some(iv) = &self.iv {
+                    let nl = iv.lags.len();
+                    for (j, (f, st)) in fr.iter().zip(sr.iter_mut()).enumerate() {
+                        f.advance(st, iv.reference, k, a, keep.then_some(&mut ou[..]));
+                        if keep {
+                            z[j] = ou[0];
+                            if j == 0 {
+                                z[nl] = ou[1];
+                            }
+                        }
+                    }
+                    z[nl + 1] = oc[0];
                 }
                 if keep {
                     phi[0] = -op[0];
@@ -189,22 +300,138 @@ impl Problem<'_> {
                     if jacobian.is_some() {
                         phi[2 + ni] = dmodel;
                     }
-                    ls.push_row(&phi, op[1]);
+                    sink(&phi, op[1], &z);
                 }
                 let next = if k + 1 < b { y[k + 1] } else { y[k] };
                 self.fp.step(&mut sp, y[k], next);
                 self.fc.step(&mut sc, 1.0, 1.0);
             }
         }
-        Ok(ls)
+        Ok(())
     }
 
-    /// The conditional least-squares solution at delay `tau` and its cost.
-    fn solve_at(&self, tau: f64, ctx: &FitContext) -> Result<(Unscaled, f64)> {
+    /// The columns of a solve, with the delay's when `jacobian` is given.
+    fn columns_with(&self, jacobian: bool) -> Vec<Column> {
+        let mut cols = self.columns.clone();
+        if jacobian {
+            cols.push(Column::new(
+                "tau",
+                "the model's derivative with respect to the delay",
+                "",
+                1.0,
+                1.0,
+            ));
+        }
+        cols
+    }
+
+    /// The solution at delay `tau` (conditional on it, or joint with it when `jacobian` is
+    /// given) and its cost: least squares, or two-stage least squares with the reference's
+    /// instruments. `final_solve` gives the two-stage solution its proper noise variance (one
+    /// more pass), which the delay search does not need.
+    fn estimate(
+        &self,
+        tau: f64,
+        jacobian: Option<&[f64]>,
+        final_solve: bool,
+        ctx: &FitContext,
+    ) -> Result<Solved> {
         ctx.check()?;
-        let sol = solve(self.rows(tau, None, ctx)?, &self.columns)?;
-        let cost = self.lambda * self.lambda * sol.sse / sol.rows.max(1) as f64;
-        Ok((sol, cost))
+        let cols = self.columns_with(jacobian.is_some());
+        let l2 = self.lambda * self.lambda;
+        let Some(iv) = &self.iv else {
+            let mut ls = LeastSquares::new(cols.len());
+            self.stream(tau, jacobian, ctx, &mut |x, y, _| ls.push_row(x, y))?;
+            return Ok(ls.finish().map(|sol| {
+                let cost = l2 * sol.sse / sol.rows.max(1) as f64;
+                (unscale(sol, &cols), cost)
+            }));
+        };
+        // Stage 1: every regressor and the regressand projected on the instruments.
+        let (nx, nz) = (cols.len(), iv.count());
+        let mut first: Vec<LeastSquares> = (0..=nx).map(|_| LeastSquares::new(nz)).collect();
+        self.stream(tau, jacobian, ctx, &mut |x, y, z| {
+            for (j, ls) in first.iter_mut().enumerate() {
+                ls.push_row(z, if j < nx { x[j] } else { y });
+            }
+        })?;
+        let mut gamma = Vec::with_capacity(nx + 1);
+        for ls in first {
+            gamma.push(ls.finish().map_err(|e| instrument_error(e, iv))?.theta);
+        }
+        // Stage 2: least squares of the projected regressand on the projected regressors; its
+        // residual is the projection of the equation error on the instruments (the 2SLS cost).
+        let dot = |z: &[f64], g: &[f64]| z.iter().zip(g).map(|(a, b)| a * b).sum::<f64>();
+        let mut second = LeastSquares::new(nx);
+        let mut xh = vec![0.0; nx];
+        self.stream(tau, jacobian, ctx, &mut |_, _, z| {
+            for (v, g) in xh.iter_mut().zip(&gamma) {
+                *v = dot(z, g);
+            }
+            second.push_row(&xh, dot(z, &gamma[nx]));
+        })?;
+        let mut sol = match second.finish() {
+            Ok(sol) => sol,
+            Err(e) => return Ok(Err(e)),
+        };
+        let cost = l2 * sol.sse / sol.rows.max(1) as f64;
+        if final_solve {
+            // The noise variance is that of the equation error itself, not of its projection.
+            let mut sse = 0.0;
+            self.stream(tau, jacobian, ctx, &mut |x, y, _| {
+                sse += (y - dot(x, &sol.theta)).powi(2);
+            })?;
+            let sigma2 = sse / sol.rows.saturating_sub(nx).max(1) as f64;
+            let f = if sol.sigma2 > 0.0 {
+                sigma2 / sol.sigma2
+            } else {
+                f64::INFINITY
+            };
+            for row in &mut sol.covariance {
+                for v in row.iter_mut() {
+                    *v *= f;
+                }
+            }
+            for v in &mut sol.std {
+                *v *= f.sqrt();
+            }
+            sol.sigma2 = sigma2;
+            sol.sse = sse;
+        }
+        Ok(Ok((unscale(sol, &cols), cost)))
+    }
+
+    /// [`Problem::estimate`] conditional on the delay, failures named.
+    fn solve_at(&self, tau: f64, ctx: &FitContext) -> Result<(Unscaled, f64)> {
+        let cols = self.columns_with(false);
+        self.estimate(tau, None, false, ctx)?
+            .map_err(|e| linalg_error(e, &cols))
+    }
+
+    /// The final solution at the estimated delay, with its noise variance.
+    fn solve_final(&self, tau: f64, ctx: &FitContext) -> Result<Unscaled> {
+        let cols = self.columns_with(false);
+        Ok(self
+            .estimate(tau, None, true, ctx)?
+            .map_err(|e| linalg_error(e, &cols))?
+            .0)
+    }
+}
+
+/// A first-stage failure: the instruments do not span what they should.
+fn instrument_error(e: LinalgError, iv: &Instruments<'_>) -> Error {
+    match e {
+        LinalgError::RankDeficient { condition, .. } => Error::data(format!(
+            "the reference `{}` cannot serve as an instrument: filtered and at the lags {:?} s \
+             its values are (nearly) combinations of each other (condition number \
+             {condition:.3e}), so it does not move enough within the window; give a reference \
+             that moves at the frequencies of the manoeuvres (the rate target), or fit without \
+             one (instrument=none)",
+            iv.name, iv.lags
+        )),
+        other => Error::data(format!(
+            "the first stage of the instrumental-variable solve failed: {other}"
+        )),
     }
 }
 
@@ -236,8 +463,35 @@ impl Lse {
                 ),
             ));
         }
-        // Whole samples the longest delay reaches back, plus one for a fractional part.
-        let history = (delay_max / ts + 1e-9).floor() as usize + 1;
+        let iv = match (&data.reference, self.instrument) {
+            (Some(r), Instrument::Auto) => Some(Instruments {
+                reference: r,
+                name: data
+                    .reference_name
+                    .clone()
+                    .unwrap_or_else(|| "reference".into()),
+                lags: instrument_lags(data.n_inputs(), delay_max, ts),
+            }),
+            _ => None,
+        };
+        // Whole samples the longest delay (or instrument lag) reaches back, plus one for a
+        // fractional part.
+        let reach = iv
+            .as_ref()
+            .and_then(|iv| iv.lags.last().copied())
+            .unwrap_or(0.0)
+            .max(delay_max);
+        if reach >= span {
+            return Err(Error::param(
+                "delay_max",
+                format!(
+                    "the instruments' lags reach {reach} s back, as long as or longer than the \
+                     window ({span:.4} s): fit a longer window or without the reference \
+                     (instrument=none)"
+                ),
+            ));
+        }
+        let history = (reach / ts + 1e-9).floor() as usize + 1;
         let lead = skip + history;
         let rows: usize = data
             .segments()
@@ -262,6 +516,7 @@ impl Lse {
             fc: Svf::new(RATE_FILTER_ORDER, lambda, ts, Hold::Zoh)?,
             lead,
             columns,
+            iv,
         };
 
         // The grid: delay_min, delay_min + step, .., delay_max.
@@ -345,11 +600,15 @@ impl Lse {
                 n += 1;
             }
         }
-        let Some((tau, sol, cost_at)) = best else {
+        let Some((tau, mut sol, cost_at)) = best else {
             return Err(Error::Internal(
                 "the delay search evaluated no delay".into(),
             ));
         };
+        if problem.iv.is_some() {
+            // The search's two-stage solves skip the noise variance of the equation error.
+            sol = problem.solve_final(tau, ctx)?;
+        }
         let ni = data.n_inputs();
         let gains: Vec<f64> = sol.theta[1..=ni].to_vec();
         let tol = REFINE_TOLERANCE * step;
@@ -368,35 +627,15 @@ impl Lse {
         let mut warnings = Vec::new();
         let mut joint: Option<(Vec<f64>, Vec<Vec<f64>>)> = None;
         if !held {
-            let mut cols = problem.columns.clone();
-            cols.push(Column::new(
-                "tau",
-                "the model's derivative with respect to the delay",
-                "",
-                1.0,
-                1.0,
-            ));
-            match problem.rows(tau, Some(&gains), ctx)?.finish() {
-                Ok(ext) => {
-                    let scale: Vec<f64> = cols.iter().map(|c| c.sign * c.scale).collect();
-                    let cov: Vec<Vec<f64>> = ext
-                        .covariance
-                        .iter()
-                        .zip(&scale)
-                        .map(|(row, fi)| {
-                            row.iter().zip(&scale).map(|(c, fj)| c * fi * fj).collect()
-                        })
-                        .collect();
-                    let std = cov.iter().enumerate().map(|(i, r)| r[i].sqrt()).collect();
-                    joint = Some((std, cov));
-                }
+            match problem.estimate(tau, Some(&gains), true, ctx)? {
+                Ok((ext, _)) => joint = Some((ext.std, ext.covariance)),
                 Err(LinalgError::RankDeficient { .. }) => warnings.push(
                     "the delay has no standard error: the model does not change with it (the \
                      fitted gains are zero or the input does not move within the delay range); \
                      the other standard errors hold the delay fixed"
                         .to_string(),
                 ),
-                Err(e) => return Err(linalg_error(e, &cols)),
+                Err(e) => return Err(linalg_error(e, &problem.columns_with(true))),
             }
         }
         match at_bound {
@@ -442,6 +681,11 @@ impl Lse {
             evaluations,
             at_bound,
             held,
+            reference: problem.iv.as_ref().map(|iv| iv.name.clone()),
+            instrument_lags: problem
+                .iv
+                .as_ref()
+                .map_or_else(Vec::new, |iv| iv.lags.clone()),
         };
         ctx.progress(0.95, "done searching");
         Ok(FittedLse {
@@ -465,6 +709,16 @@ impl Lse {
             findings: Vec::new(),
         })
     }
+}
+
+/// Lags of the filtered reference used as instruments: `n_inputs + 2` of them, evenly from 0 to
+/// `max(delay_max, (n_inputs + 1) Ts)`, so that there are two more instruments than
+/// regressors (the cost of a delay is then the size of the equation error's projection on the
+/// instruments, which an exactly identified solve would make zero for every delay).
+fn instrument_lags(n_inputs: usize, delay_max: f64, ts: f64) -> Vec<f64> {
+    let n = n_inputs + 2;
+    let last = delay_max.max((n - 1) as f64 * ts);
+    (0..n).map(|j| last * j as f64 / (n - 1) as f64).collect()
 }
 
 /// Regression columns of the rate model, `[-f0[p], f0[u_i](t - tau).., f0[1]]`, all scaled by

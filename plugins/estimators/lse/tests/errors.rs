@@ -29,7 +29,8 @@ fn registry_lists_lse_version_two_with_its_parameter_table() {
             "n",
             "m",
             "delay_min",
-            "delay_max"
+            "delay_max",
+            "instrument"
         ]
     );
 }
@@ -76,6 +77,9 @@ fn out_of_range_values_name_their_key() {
         (&["model=rate", "lambda=0"][..], "lambda"),
         (&["delay_max=0.1"][..], "delay_max"),
         (&["model=ct", "delay_min=0"][..], "delay_min"),
+        (&["instrument=none"][..], "instrument"),
+        (&["model=ct", "instrument=auto"][..], "instrument"),
+        (&["model=rate", "instrument=maybe"][..], "instrument"),
     ] {
         let err = LseEstimator.check_params(&raw(pairs), 1).unwrap_err();
         assert_eq!(err.field(), Some(key), "{pairs:?}: {err}");
@@ -276,4 +280,53 @@ fn cancelled_rate_fit_stops_with_cancelled() {
         .fit(&d, &raw(&["model=rate"]), &ctx)
         .unwrap_err();
     assert_eq!(err.kind(), ErrorKind::Cancelled);
+}
+
+#[test]
+fn constant_reference_cannot_serve_as_an_instrument() {
+    let d = altitude_flight(1, 1000, 0.02, 0.003)
+        .with_reference("RATE/RDes", vec![0.5; 1000])
+        .unwrap();
+    let err = LseEstimator
+        .fit(&d, &raw(&["model=rate"]), &FitContext::default())
+        .unwrap_err();
+    eprintln!("{err}");
+    assert_eq!(err.kind(), ErrorKind::FailedPrecondition);
+    assert!(
+        err.to_string()
+            .contains("`RATE/RDes` cannot serve as an instrument"),
+        "{err}"
+    );
+    assert!(err.to_string().contains("instrument=none"), "{err}");
+    // Without instruments the same data fit.
+    assert!(
+        LseEstimator
+            .fit(
+                &d,
+                &raw(&["model=rate", "instrument=none"]),
+                &FitContext::default()
+            )
+            .is_ok()
+    );
+}
+
+#[test]
+fn a_reference_the_fit_does_not_use_is_warned_about() {
+    let d = altitude_flight(1, 3000, 0.02, 0.003);
+    let r = d.output.clone();
+    let d = d.with_reference("CTUN/DAlt", r).unwrap();
+    for pairs in [&[][..], &["model=rate", "instrument=none"][..]] {
+        let fitted = LseEstimator
+            .fit(&d, &raw(pairs), &FitContext::default())
+            .unwrap();
+        assert!(
+            fitted
+                .diagnostics
+                .warnings
+                .iter()
+                .any(|w| w.contains("reference `CTUN/DAlt` is not used")),
+            "{pairs:?}: {:?}",
+            fitted.diagnostics.warnings
+        );
+    }
 }

@@ -32,7 +32,19 @@ fn log171() -> FlightLog {
 }
 
 fn window(log: &FlightLog, input: &str, output: &str, start: f64, end: f64) -> Dataset {
+    window_with(log, input, output, start, end, None)
+}
+
+fn window_with(
+    log: &FlightLog,
+    input: &str,
+    output: &str,
+    start: f64,
+    end: f64,
+    reference: Option<&str>,
+) -> Dataset {
     let mut spec = DatasetSpec::new(vec![input.into()], output.into());
+    spec.reference = reference.map(str::to_string);
     spec.window.start = Some(start);
     spec.window.end = Some(end);
     Dataset::from_log(log, &spec).unwrap()
@@ -49,7 +61,8 @@ fn magnitude(b: f64, a: f64, w: f64) -> f64 {
 }
 
 #[test]
-fn acro_roll_rate_fit_is_flagged_unstable_and_its_gain_is_far_below_the_frequency_estimate() {
+fn acro_roll_rate_fit_without_the_reference_is_flagged_unstable_and_its_gain_far_below_the_frequency_estimate()
+ {
     let log = log171();
     let est = window(&log, ROLL_MIX, "IMU/GyrX", 217.0, 238.3);
     assert_eq!(est.len(), 1066);
@@ -85,7 +98,8 @@ fn acro_roll_rate_fit_is_flagged_unstable_and_its_gain_is_far_below_the_frequenc
     // The delay, 1.6 samples, is within its standard error of 0.044 s, but its cost curve is
     // shallow (6.09 .. 5.99 .. 6.30). None of this is a plant model: the rate controller turns
     // gyro noise and disturbances into commands, so the command is correlated with the equation
-    // error (the lambda = 5..80 fits all give a < 0 and b = 0.011..0.066).
+    // error (the lambda = 5..80 fits all give a < 0 and b = 0.011..0.066). With the rate
+    // target as instrument the bias goes (the next test).
     assert!(a < 0.0, "a = {a}");
     assert!(b > 0.0 && b < FREQ_GAIN / 4.0, "b = {b}");
     assert!((0.0..0.1).contains(&tau), "tau = {tau}");
@@ -170,5 +184,64 @@ fn demo_altitude_window_is_flagged_unstable_with_insignificant_ku_and_g_not_grav
             .any(|w| w.contains("is not gravity") && w.contains("accelerometer")),
         "{:?}",
         fitted.diagnostics.warnings
+    );
+}
+
+#[test]
+fn acro_roll_rate_with_the_rate_target_as_instrument_agrees_with_the_frequency_estimate() {
+    // RATE/RDes (the ACRO rate target, 10 Hz, held onto the 50 Hz grid) drives the loop and
+    // not the turbulence: two-stage least squares with it as instrument.
+    let log = log171();
+    let est = window_with(&log, ROLL_MIX, "IMU/GyrX", 217.0, 238.3, Some("RATE/RDes"));
+    let fitted = LseEstimator
+        .fit(
+            &est,
+            &RawParams::new().with("model", "rate"),
+            &FitContext::default(),
+        )
+        .unwrap();
+    let (a, sa) = value(&fitted, "a");
+    let (b, sb) = value(&fitted, "b");
+    let (tau, st) = value(&fitted, "tau");
+    eprintln!(
+        "log171 ACRO roll with RATE/RDes, lambda = 20: a = {a:.3} +- {sa:.3}, b = {b:.4} +- \
+         {sb:.4}, tau = {tau:.4} +- {st:.4} s"
+    );
+    for w in [6.0, 10.0, 25.0] {
+        eprintln!(
+            "  |P(j{w})|: template {:.5}, frequency-domain {:.5} rad/s per PWM",
+            magnitude(b, a, w),
+            magnitude(FREQ_GAIN, FREQ_POLE, w)
+        );
+    }
+    assert_eq!(
+        fitted.diagnostics.extra["delay_search"]["method"],
+        "two_stage_least_squares"
+    );
+    // Observed a = 0.07 +- 1.00, b = 0.400 +- 0.049, tau = 0.040 +- 0.014 s: the gain 11 %
+    // above the frequency-domain 0.36 (within one standard error), the delay 0.2 samples
+    // below 0.044 s, and a pole that 21 s of 6-25 rad/s stick inputs do not determine (0.7 is
+    // within its standard error; so is 0). Plausible as a plant, unlike the fit without the
+    // reference above (lambda = 10..40 give b = 0.38..0.46, tau = 0.036..0.055 s).
+    assert!((b - FREQ_GAIN).abs() < 0.2 * FREQ_GAIN, "b = {b}");
+    assert!((tau - FREQ_DELAY).abs() < 0.02, "tau = {tau}");
+    assert!((a - FREQ_POLE).abs() < sa, "a = {a} +- {sa}");
+    assert!(sa > a.abs(), "a = {a} +- {sa}: the pole is not determined");
+    assert!(
+        fitted.diagnostics.findings.is_empty(),
+        "{:?}",
+        fitted.diagnostics.findings
+    );
+    // Core's verdict judges the free-run simulation from the command, in which this near
+    // integrator (time constant 1/a of 15 s) drifts away over 21 s with the loop opened: no
+    // skill, whatever the plant's frequency response. That is core's call; the template has
+    // nothing to add to it.
+    let report = FitReport::assemble(fitted, &est, None).unwrap();
+    let q = report.quality.as_ref().unwrap();
+    eprintln!(
+        "  simulation fit {:?} %, verdict {} ({:?})",
+        report.metrics.estimation.fit_percent_sim,
+        q.verdict,
+        q.reasons.iter().map(|r| &r.code).collect::<Vec<_>>()
     );
 }
