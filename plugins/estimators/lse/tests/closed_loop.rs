@@ -97,3 +97,66 @@ fn the_reference_as_instrument_removes_the_feedback_bias() {
         assert!((v - truth).abs() < 3.0 * s, "{name} = {v} +- {s}");
     }
 }
+
+#[test]
+fn two_stage_solve_matches_statsmodels_iv2sls() {
+    // Reference: the loop of `flight(1, 60.0)` written by `dump_loop_for_the_oracle` below,
+    // then
+    //   ~/.cache/sysid-oracles/bin/python plugins/estimators/lse/tests/rate_oracle.py \
+    //       /tmp/lse_closed_loop.csv --iv --lam 20 --delay-max 0.03 \
+    //       --taus 0,0.005,0.01,0.015,0.02,0.025,0.03
+    // (the same filtered regressors and instruments from scipy lsim, statsmodels IV2SLS for the
+    // estimates and standard errors, numpy QR for the projected residual; rows 107..).
+    const COST: [f64; 7] = [
+        0.4199261878473022,
+        0.33320730942026483,
+        0.25977694430668613,
+        0.20017330060027766,
+        0.15356544308402878,
+        0.11800785833396467,
+        0.09126969271838845,
+    ];
+    const HELD: [(&str, f64, f64); 3] = [
+        ("a", 2.849456550667378, 0.16152154838306618),
+        ("b", 32.89841690031674, 1.1162402612230404),
+        ("c", 0.8591950214055303, 0.07873350594273992),
+    ];
+    let (data, _) = flight(1, 60.0);
+    let f = fit(&["model=rate", "delay_max=0.03"], &data);
+    let search = f.delay_search.as_ref().unwrap();
+    assert_eq!(search.instrument_lags, vec![0.0, 0.015, 0.03]);
+    assert_eq!(f.rows, 11893);
+    for (got, want) in search.cost.iter().zip(COST) {
+        assert!(
+            (got - want).abs() < 1e-9 * want,
+            "cost {got} vs oracle {want}"
+        );
+    }
+    let held = fit(&["model=rate", "delay_min=0.03", "delay_max=0.03"], &data);
+    for (name, want, want_std) in HELD {
+        let (got, std) = (held.value(name).unwrap(), held.std(name).unwrap());
+        assert!(
+            (got - want).abs() < 1e-9 * want.abs(),
+            "{name}: {got} vs {want}"
+        );
+        assert!(
+            (std - want_std).abs() < 1e-6 * want_std,
+            "std {name}: {std} vs {want_std}"
+        );
+    }
+}
+
+#[test]
+#[ignore = "writes the CSV the oracle constants above were computed from"]
+fn dump_loop_for_the_oracle() {
+    let (data, _) = flight(1, 60.0);
+    let r = data.reference.as_ref().unwrap();
+    let mut s = String::from("t,u,r,y\n");
+    for (k, ((u, r), y)) in data.inputs[0].iter().zip(r).zip(&data.output).enumerate() {
+        s.push_str(&format!(
+            "{:.17e},{u:.17e},{r:.17e},{y:.17e}\n",
+            data.time(k)
+        ));
+    }
+    std::fs::write("/tmp/lse_closed_loop.csv", s).unwrap();
+}
