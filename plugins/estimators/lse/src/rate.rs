@@ -223,6 +223,9 @@ struct Problem<'a> {
     columns: Vec<Column>,
     /// Two-stage least squares with these instruments; plain least squares without.
     iv: Option<Instruments<'a>>,
+    /// First-stage projections of the columns that do not move with the delay (the rate, the
+    /// constant, the regressand), once computed.
+    fixed_stage: std::cell::OnceCell<Vec<Vec<f64>>>,
 }
 
 impl Problem<'_> {
@@ -347,18 +350,42 @@ impl Problem<'_> {
                 (unscale(sol, &cols), cost)
             }));
         };
-        // Stage 1: every regressor and the regressand projected on the instruments.
+        // Stage 1: every regressor and the regressand projected on the instruments. The rate,
+        // the constant and the regressand do not depend on the delay: their projections are
+        // computed once, at the first solve.
         let (nx, nz) = (cols.len(), iv.count());
-        let mut first: Vec<LeastSquares> = (0..=nx).map(|_| LeastSquares::new(nz)).collect();
-        self.stream(tau, jacobian, ctx, &mut |x, y, z| {
-            for (j, ls) in first.iter_mut().enumerate() {
-                ls.push_row(z, if j < nx { x[j] } else { y });
+        let ni = self.data.n_inputs();
+        let fixed = match self.fixed_stage.get() {
+            Some(g) => g,
+            None => {
+                let mut first: Vec<LeastSquares> = (0..3).map(|_| LeastSquares::new(nz)).collect();
+                self.stream(tau, None, ctx, &mut |x, y, z| {
+                    first[0].push_row(z, x[0]);
+                    first[1].push_row(z, x[1 + ni]);
+                    first[2].push_row(z, y);
+                })?;
+                let mut g = Vec::with_capacity(3);
+                for ls in first {
+                    g.push(ls.finish().map_err(|e| instrument_error(e, iv))?.theta);
+                }
+                self.fixed_stage.get_or_init(|| g)
+            }
+        };
+        // The delayed inputs (and the delay's column), projected at this delay.
+        let moving: Vec<usize> = (1..=ni).chain(ni + 2..nx).collect();
+        let mut first: Vec<LeastSquares> = moving.iter().map(|_| LeastSquares::new(nz)).collect();
+        self.stream(tau, jacobian, ctx, &mut |x, _, z| {
+            for (ls, j) in first.iter_mut().zip(&moving) {
+                ls.push_row(z, x[*j]);
             }
         })?;
-        let mut gamma = Vec::with_capacity(nx + 1);
-        for ls in first {
-            gamma.push(ls.finish().map_err(|e| instrument_error(e, iv))?.theta);
+        let mut gamma = vec![Vec::new(); nx + 1];
+        for (ls, j) in first.into_iter().zip(&moving) {
+            gamma[*j] = ls.finish().map_err(|e| instrument_error(e, iv))?.theta;
         }
+        gamma[0] = fixed[0].clone();
+        gamma[1 + ni] = fixed[1].clone();
+        gamma[nx] = fixed[2].clone();
         // Stage 2: least squares of the projected regressand on the projected regressors; its
         // residual is the projection of the equation error on the instruments (the 2SLS cost).
         let dot = |z: &[f64], g: &[f64]| z.iter().zip(g).map(|(a, b)| a * b).sum::<f64>();
@@ -517,6 +544,7 @@ impl Lse {
             lead,
             columns,
             iv,
+            fixed_stage: std::cell::OnceCell::new(),
         };
 
         // The grid: delay_min, delay_min + step, .., delay_max.
