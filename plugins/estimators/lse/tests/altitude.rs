@@ -3,22 +3,13 @@
 
 mod common;
 
-use common::{G, K, KU, altitude_flight, altitude_flight_with, rel, write_csv};
+use common::{G, K, KU, altitude_flight, altitude_flight_with, fit, rel, write_csv};
 use sysid_core::{Estimator, FitContext, FitReport, Model, RawParams};
-use sysid_lse::{Derivative, LseEstimator, LseParams};
+use sysid_lse::{Derivative, LseEstimator};
 
 const TS: f64 = 0.02; // 50 Hz
 const N: usize = 6000; // 120 s
 const NOISE: f64 = 0.003; // 3 mm altitude noise
-
-fn fit(pairs: &[&str], data: &sysid_core::Dataset) -> sysid_lse::FittedLse {
-    LseParams::from_raw(&RawParams::parse_pairs(pairs).unwrap())
-        .unwrap()
-        .check()
-        .unwrap()
-        .fit(data, &FitContext::default())
-        .unwrap()
-}
 
 #[test]
 fn svf_recovers_paper_model_within_one_percent() {

@@ -3,9 +3,12 @@
 //! target, turbulence at the plant input and gyro noise.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::fit;
+use sysid_core::Dataset;
 use sysid_core::signal::ClosedLoop;
-use sysid_core::{Dataset, FitContext, RawParams};
-use sysid_lse::{FittedLse, LseParams};
+use sysid_lse::FittedLse;
 
 const GAIN: f64 = 40.0;
 const POLE: f64 = 4.0;
@@ -32,15 +35,6 @@ fn flight(seed: u64, seconds: f64) -> (Dataset, f64) {
     .with_reference("r", run.reference)
     .unwrap();
     (data, cl.ts)
-}
-
-fn fit(pairs: &[&str], data: &Dataset) -> FittedLse {
-    LseParams::from_raw(&RawParams::parse_pairs(pairs).unwrap())
-        .unwrap()
-        .check()
-        .unwrap()
-        .fit(data, &FitContext::default())
-        .unwrap()
 }
 
 fn show(what: &str, f: &FittedLse) {

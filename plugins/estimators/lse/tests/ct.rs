@@ -3,10 +3,10 @@
 
 mod common;
 
-use common::{held_random, rel, simulate_tf};
+use common::{fit, held_random, rel, simulate_tf};
 use sysid_core::signal::Rng;
 use sysid_core::{Dataset, Estimator, FitContext, FitReport, Model, RawParams};
-use sysid_lse::{LseEstimator, LseParams};
+use sysid_lse::LseEstimator;
 
 const TS: f64 = 0.01; // 100 Hz
 const N: usize = 6000; // 60 s
@@ -22,15 +22,6 @@ fn second_order(seed: u64, noise: f64) -> Dataset {
     let y0 = simulate_tf(&[GAIN * WN * WN], &[1.0, 2.0 * ZETA * WN, WN * WN], &u, TS);
     let y: Vec<f64> = y0.iter().map(|v| v + noise * rng.normal()).collect();
     Dataset::new(TS, vec![u], y, vec!["u".into()], "y".into()).unwrap()
-}
-
-fn fit(pairs: &[&str], data: &Dataset) -> sysid_lse::FittedLse {
-    LseParams::from_raw(&RawParams::parse_pairs(pairs).unwrap())
-        .unwrap()
-        .check()
-        .unwrap()
-        .fit(data, &FitContext::default())
-        .unwrap()
 }
 
 #[test]

@@ -3,10 +3,10 @@
 
 mod common;
 
-use common::{held_random, rate_flight, rel, simulate_rate, write_csv};
+use common::{fit, held_random, rate_flight, rel, simulate_rate, write_csv};
 use sysid_core::signal::Rng;
 use sysid_core::{Dataset, Estimator, FitContext, FitReport, Model, RawParams};
-use sysid_lse::{FittedLse, LseEstimator, LseParams};
+use sysid_lse::{FittedLse, LseEstimator};
 
 const TS: f64 = 0.02; // 50 Hz, as log171 logs IMU and RCOU
 const N: usize = 3000; // 60 s
@@ -15,15 +15,6 @@ const B: f64 = 0.4; // rad/s^2 per command unit
 const C: f64 = -2.0; // rad/s^2
 const TAU: f64 = 0.044; // s: 2.2 samples
 const NOISE: f64 = 0.1; // rad/s gyro noise
-
-fn fit(pairs: &[&str], data: &Dataset) -> FittedLse {
-    LseParams::from_raw(&RawParams::parse_pairs(pairs).unwrap())
-        .unwrap()
-        .check()
-        .unwrap()
-        .fit(data, &FitContext::default())
-        .unwrap()
-}
 
 /// The rate template through the estimator interface, as the CLI and the server run it.
 fn fitted_rate(data: &Dataset) -> sysid_core::FittedModel {

@@ -2,8 +2,19 @@
 #![allow(dead_code, clippy::unwrap_used)]
 
 use nalgebra::DMatrix;
-use sysid_core::Dataset;
 use sysid_core::signal::Rng;
+use sysid_core::{Dataset, FitContext, RawParams};
+use sysid_lse::{FittedLse, LseParams};
+
+/// A fit of `data` with `KEY=VALUE` parameters, through the checked parameters.
+pub fn fit(pairs: &[&str], data: &Dataset) -> FittedLse {
+    LseParams::from_raw(&RawParams::parse_pairs(pairs).unwrap())
+        .unwrap()
+        .check()
+        .unwrap()
+        .fit(data, &FitContext::default())
+        .unwrap()
+}
 
 /// Paper 000, eq. 15: `z'' + 0.804 z' = 0.016 Uz - 9.744`.
 pub const K: f64 = 0.804;
