@@ -119,6 +119,39 @@ pub fn fit_table(r: &FitReport) -> String {
         d.start,
         d.end
     );
+    if let Some(v) = &d.validation {
+        let _ = writeln!(
+            s,
+            "validation: {} samples, {:.3}..{:.3} s",
+            v.samples, v.start, v.end
+        );
+    }
+    if let Some(reference) = &d.reference {
+        let _ = writeln!(s, "reference (closed loop): {reference}");
+    }
+    if let Some(q) = &r.quality {
+        let judged = if r.metrics.validation.is_some() {
+            "validation"
+        } else {
+            "estimation"
+        };
+        let fit = r
+            .metrics
+            .validation
+            .as_ref()
+            .unwrap_or(&r.metrics.estimation)
+            .fit_percent_sim;
+        let _ = writeln!(
+            s,
+            "verdict: {} ({judged} simulation fit {})",
+            q.verdict.as_str().to_uppercase(),
+            fit.map(|f| format!("{f:.1} %"))
+                .unwrap_or_else(|| "-".into())
+        );
+        for reason in &q.reasons {
+            let _ = writeln!(s, "  {}: {}", reason.code, reason.message);
+        }
+    }
     match &r.model {
         Model::Polynomial(p) => {
             let _ = writeln!(
@@ -175,8 +208,8 @@ pub fn fit_table(r: &FitReport) -> String {
             s,
             "{:<16} {:>14} {:>14}",
             name,
-            e.map(num).unwrap_or("-".into()),
-            v.map(num).unwrap_or("-".into())
+            e.filter(|x| x.is_finite()).map(num).unwrap_or("-".into()),
+            v.filter(|x| x.is_finite()).map(num).unwrap_or("-".into())
         );
     };
     row(
@@ -191,6 +224,25 @@ pub fn fit_table(r: &FitReport) -> String {
         est.fit_percent_sim,
         val.and_then(|v| v.fit_percent_sim),
     );
+    row(
+        &mut s,
+        "baseline (pred)",
+        est.baseline_fit_percent,
+        val.and_then(|v| v.baseline_fit_percent),
+    );
+    row(
+        &mut s,
+        "baseline (sim)",
+        est.baseline_fit_percent_sim,
+        val.and_then(|v| v.baseline_fit_percent_sim),
+    );
+    row(&mut s, "skill (pred)", est.skill, val.and_then(|v| v.skill));
+    row(
+        &mut s,
+        "skill (sim)",
+        est.skill_sim,
+        val.and_then(|v| v.skill_sim),
+    );
     row(&mut s, "r2 (J_MCC)", Some(est.r2), val.map(|v| v.r2));
     row(&mut s, "sse", Some(est.sse), val.map(|v| v.sse));
     row(&mut s, "mse", Some(est.mse), val.map(|v| v.mse));
@@ -201,6 +253,11 @@ pub fn fit_table(r: &FitReport) -> String {
     row(&mut s, "tic", est.tic, val.and_then(|v| v.tic));
     for (k, v) in &est.extra {
         let _ = writeln!(s, "{k:<16} {:>14}", v.to_string().trim_matches('"'));
+    }
+    for (name, m) in [("estimation", Some(est)), ("validation", val)] {
+        if let Some(note) = m.and_then(|m| m.simulation.as_ref()) {
+            let _ = writeln!(s, "simulation ({name}): {note}");
+        }
     }
     let diag = &r.diagnostics;
     if !diag.poles.is_empty() {

@@ -193,9 +193,53 @@ pub fn job_table(j: &pb::Job) -> String {
     fields(&pairs)
 }
 
+/// What a listing shows of a model's quality, read from its stored report: the verdict
+/// (`-` for reports stored before verdicts existed), the simulation fit of the window it was
+/// judged on and that window's name.
+pub struct Judged {
+    /// `good`, `usable`, `poor`, `useless` or `-`.
+    pub verdict: String,
+    /// Simulation fit percent of the judged window.
+    pub fit_percent_sim: Option<f64>,
+    /// `validation` or `estimation`.
+    pub window: &'static str,
+}
+
+/// [`Judged`] of a model's report JSON.
+pub fn judged(report_json: &str) -> Judged {
+    let v: Value = serde_json::from_str(report_json).unwrap_or(Value::Null);
+    let val = &v["metrics"]["validation"];
+    let (window, m) = if val.is_object() {
+        ("validation", val)
+    } else {
+        ("estimation", &v["metrics"]["estimation"])
+    };
+    Judged {
+        verdict: v["quality"]["verdict"].as_str().unwrap_or("-").to_string(),
+        fit_percent_sim: m["fit_percent_sim"].as_f64(),
+        window,
+    }
+}
+
+/// A judged simulation fit as a cell: `63.2 (val)` or `40.1 (est)`.
+pub fn judged_fit(j: &Judged) -> String {
+    match j.fit_percent_sim {
+        Some(f) => format!(
+            "{f:.1} ({})",
+            if j.window == "validation" {
+                "val"
+            } else {
+                "est"
+            }
+        ),
+        None => "-".into(),
+    }
+}
+
 /// `models list --json` item: `{"model_id", "vehicle", "name", "version", "estimator",
-/// "created_at"}`.
+/// "created_at", "verdict", "fit_percent_sim", "judged_on"}`.
 pub fn model_json(m: &pb::Model) -> Value {
+    let j = judged(&m.report_json);
     json!({
         "model_id": m.model_id,
         "vehicle": m.vehicle,
@@ -203,6 +247,9 @@ pub fn model_json(m: &pb::Model) -> Value {
         "version": m.version,
         "estimator": m.estimator,
         "created_at": m.created_at,
+        "verdict": j.verdict,
+        "fit_percent_sim": j.fit_percent_sim,
+        "judged_on": j.window,
     })
 }
 
@@ -214,18 +261,30 @@ pub fn models_table(models: &[pb::Model]) -> String {
     let rows: Vec<Vec<String>> = models
         .iter()
         .map(|m| {
+            let j = judged(&m.report_json);
             vec![
                 m.model_id.clone(),
                 m.vehicle.clone(),
                 m.name.clone(),
                 m.version.to_string(),
                 format!("{} v{}", m.estimator, m.estimator_version),
+                judged_fit(&j),
+                j.verdict,
                 m.created_at.clone(),
             ]
         })
         .collect();
     table(
-        &["model", "vehicle", "name", "version", "method", "created"],
+        &[
+            "model",
+            "vehicle",
+            "name",
+            "version",
+            "method",
+            "sim fit %",
+            "verdict",
+            "created",
+        ],
         &rows,
     )
 }

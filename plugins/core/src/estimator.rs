@@ -110,9 +110,9 @@ pub trait Estimator: Send + Sync {
     /// Fits a model to `data`.
     fn fit(&self, data: &Dataset, params: &RawParams, ctx: &FitContext) -> Result<FittedModel>;
 
-    /// True when the estimator identifies in closed loop with the dataset's reference
-    /// ([`Dataset::reference`]); the pipeline warns when a reference is given to one that
-    /// does not.
+    /// True when the estimator handles the dataset's closed-loop reference
+    /// ([`Dataset::reference`]) itself: uses it, or says in its warnings why not. For the
+    /// others the pipeline warns that a given reference was ignored.
     fn uses_reference(&self) -> bool {
         false
     }

@@ -135,7 +135,8 @@ impl Estimator for LseEstimator {
         EstimatorInfo {
             id: ID.into(),
             version: VERSION,
-            summary: "batch least squares of the altitude model z'' + K z' = Ku Uz - g or a \
+            summary: "batch least squares of the altitude model z'' + K z' = Ku Uz - g, the rate \
+                      model p' = -a p + b u(t - tau) + c (two-stage with a reference) or a \
                       continuous-time transfer function, on state-variable-filtered signals \
                       (paper 000)"
                 .into(),
@@ -150,6 +151,12 @@ impl Estimator for LseEstimator {
     fn fit(&self, data: &Dataset, params: &RawParams, ctx: &FitContext) -> Result<FittedModel> {
         let lse = LseParams::from_raw(params)?.check()?;
         Ok(lse.fit(data, ctx)?.to_fitted_model())
+    }
+
+    /// The rate template uses a reference as its instruments; the other models say in their
+    /// warnings that they ignore it.
+    fn uses_reference(&self) -> bool {
+        true
     }
 }
 
