@@ -120,6 +120,29 @@ pub fn composite_in(
     w: &[f64],
     ranges: &[Range<usize>],
 ) -> Result<Composite> {
+    let n_in = signals.len().saturating_sub(1);
+    composite_weighted(signals, ts, windows_s, overlap, w, ranges, &|block| {
+        miso::multiple_coherence(block, n_in)
+    })
+}
+
+/// [`composite_in`] with the windows weighted by `coherence` of each window's spectral block
+/// instead of the output's multiple coherence (the reference-ratio response weights by its
+/// effective coherence, [`crate::reference::weighting_coherence`]). A coherence that is not
+/// finite counts as zero.
+pub fn composite_weighted(
+    signals: &[&[f64]],
+    ts: f64,
+    windows_s: &[f64],
+    overlap: f64,
+    w: &[f64],
+    ranges: &[Range<usize>],
+    coherence: &dyn Fn(&[Complex64]) -> f64,
+) -> Result<Composite> {
+    let coherence = |b: &[Complex64]| {
+        let g = coherence(b);
+        if g.is_finite() { g.clamp(0.0, 1.0) } else { 0.0 }
+    };
     // The longest stretch a window can lie in: the record, or its longest segment.
     let n = ranges.iter().map(|r| r.len()).max().unwrap_or(0);
     let several = ranges.len() > 1;
@@ -171,7 +194,6 @@ pub fn composite_in(
         .collect::<Result<Vec<_>>>()?;
     let p = signals.len();
     let pp = p * p;
-    let n_in = p - 1;
     let zero = Complex64::new(0.0, 0.0);
     let mut g = vec![zero; w.len() * pp];
     let mut weights = Vec::with_capacity(w.len());
@@ -187,7 +209,7 @@ pub fn composite_in(
                 wt.push(0.0);
                 continue;
             }
-            let g2 = miso::multiple_coherence(m.block(k), n_in).min(COHERENCE_CAP);
+            let g2 = coherence(m.block(k)).min(COHERENCE_CAP);
             let eps2 = RANDOM_ERROR_FACTOR.powi(2) * (1.0 - g2) / (g2 * 2.0 * m.segments as f64);
             wt.push(if g2 > 0.0 { 1.0 / eps2 } else { 0.0 });
         }
@@ -195,7 +217,7 @@ pub fn composite_in(
             below += 1;
             wt.iter_mut().for_each(|v| *v = 0.0);
             let m = &mats[0];
-            let g2 = miso::multiple_coherence(m.block(k), n_in).min(COHERENCE_CAP);
+            let g2 = coherence(m.block(k)).min(COHERENCE_CAP);
             wt[0] = if g2 > 0.0 {
                 g2 * 2.0 * m.segments as f64 / (RANDOM_ERROR_FACTOR.powi(2) * (1.0 - g2))
             } else {

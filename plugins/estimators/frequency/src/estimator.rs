@@ -40,18 +40,20 @@
 //! enough coherence (e.g. an output unrelated to the input), and orders needing more
 //! parameters than the fit points can determine. Each error names the parameter and the fix.
 
-use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
-use serde_json::json;
+use sysid_core::quality::Reason;
 use sysid_core::{
-    Dataset, Diagnostics, Error, Estimator, EstimatorInfo, FitContext, FittedModel, Model,
-    ParamKind, ParamSpec, Parameter, Pole, RawParams, Result, TransferFunction,
+    Dataset, Error, Estimator, EstimatorInfo, FitContext, FittedModel, Parameter, Pole,
+    RawParams, Result, TransferFunction,
 };
 
+use crate::band::{self, Band, BandSource, FeedbackCheck};
 use crate::composite;
-use crate::miso::{self, Conditioned, INPUT_COHERENCE_WARN};
-use crate::navfit::{self, CoherenceWeight, FitPoints, Problem};
+use crate::findings;
+use crate::measure::{self, Measured, Method};
+use crate::navfit::{self, FitPoints, Problem};
+use crate::params::{FreqParams, FreqValidParams, param_specs};
 use crate::seed;
 
 /// Stable estimator id.
@@ -94,325 +96,9 @@ impl Verdict {
     }
 }
 
-/// Unchecked parameters (see the module docs for the table).
-#[derive(Debug, Clone, PartialEq)]
-pub struct FreqParams {
-    /// Numerator order.
-    pub num: usize,
-    /// Denominator order.
-    pub den: usize,
-    /// Lower delay bound (s).
-    pub delay_min: f64,
-    /// Upper delay bound (s).
-    pub delay_max: f64,
-    /// Low end of the fit range (rad/s); `None`: `8 pi / T`.
-    pub w_min: Option<f64>,
-    /// High end of the fit range (rad/s); `None`: half the Nyquist frequency.
-    pub w_max: Option<f64>,
-    /// Coherence threshold of the fit points.
-    pub coherence_min: f64,
-    /// Number of automatic window lengths.
-    pub windows: usize,
-    /// Explicit window lengths (s).
-    pub window_lengths: Option<Vec<f64>>,
-    /// Overlap fraction of consecutive windows.
-    pub overlap: f64,
-    /// Number of fit frequencies `n_omega`.
-    pub fit_points: usize,
-    /// Number of reported frequencies.
-    pub grid_points: usize,
-    /// Coherence weighting of the cost.
-    pub coherence_weight: CoherenceWeight,
-    /// Random restarts.
-    pub starts: usize,
-    /// Iterations per start.
-    pub max_iter: usize,
-}
-
-impl Default for FreqParams {
-    fn default() -> Self {
-        FreqParams {
-            num: 0,
-            den: 2,
-            delay_min: 0.0,
-            delay_max: 0.1,
-            w_min: None,
-            w_max: None,
-            coherence_min: 0.6,
-            windows: 5,
-            window_lengths: None,
-            overlap: 0.5,
-            fit_points: 20,
-            grid_points: 200,
-            coherence_weight: CoherenceWeight::Book,
-            starts: 8,
-            max_iter: 200,
-        }
-    }
-}
-
-/// Parameters that passed [`FreqParams::check`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FreqValidParams(FreqParams);
-
-impl FreqValidParams {
-    /// The checked values.
-    pub fn get(&self) -> &FreqParams {
-        &self.0
-    }
-}
-
-impl FreqParams {
-    /// Checks ranges and combinations that need no data.
-    pub fn check(self) -> Result<FreqValidParams> {
-        let p = &self;
-        if p.den > MAX_ORDER {
-            return Err(Error::param(
-                "den",
-                format!("{} is above the highest order {MAX_ORDER}", p.den),
-            ));
-        }
-        if p.num > p.den {
-            return Err(Error::param(
-                "num",
-                format!(
-                    "num = {} exceeds den = {}: the transfer function would be improper; \
-                     choose num <= den",
-                    p.num, p.den
-                ),
-            ));
-        }
-        for (name, v) in [("delay_min", p.delay_min), ("delay_max", p.delay_max)] {
-            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
-                return Err(Error::param(
-                    name,
-                    format!("{v} s is outside [0, 10] s: a delay cannot be negative"),
-                ));
-            }
-        }
-        if p.delay_min > p.delay_max {
-            return Err(Error::param(
-                "delay_min",
-                format!(
-                    "delay_min = {} s is above delay_max = {} s; swap them",
-                    p.delay_min, p.delay_max
-                ),
-            ));
-        }
-        for (name, v) in [("w_min", p.w_min), ("w_max", p.w_max)] {
-            if let Some(v) = v
-                && !(v.is_finite() && v > 0.0)
-            {
-                return Err(Error::param(
-                    name,
-                    format!("{v} rad/s is not a positive frequency"),
-                ));
-            }
-        }
-        if let (Some(lo), Some(hi)) = (p.w_min, p.w_max)
-            && lo >= hi
-        {
-            return Err(Error::param(
-                "w_min",
-                format!("w_min = {lo} rad/s is not below w_max = {hi} rad/s"),
-            ));
-        }
-        if !(0.0..1.0).contains(&p.coherence_min) {
-            return Err(Error::param(
-                "coherence_min",
-                format!("{} is outside [0, 1)", p.coherence_min),
-            ));
-        }
-        if !(1..=10).contains(&p.windows) {
-            return Err(Error::param(
-                "windows",
-                format!("{} is outside 1..=10", p.windows),
-            ));
-        }
-        if let Some(wl) = &p.window_lengths {
-            if wl.is_empty() || wl.len() > 10 {
-                return Err(Error::param(
-                    "window_lengths",
-                    "give 1 to 10 window lengths",
-                ));
-            }
-            if let Some(bad) = wl.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-                return Err(Error::param(
-                    "window_lengths",
-                    format!("{bad} s is not a positive window length"),
-                ));
-            }
-        }
-        if !(0.0..=0.9).contains(&p.overlap) {
-            return Err(Error::param(
-                "overlap",
-                format!("{} is outside [0, 0.9]", p.overlap),
-            ));
-        }
-        if !(4..=200).contains(&p.fit_points) {
-            return Err(Error::param(
-                "fit_points",
-                format!("{} is outside 4..=200", p.fit_points),
-            ));
-        }
-        if !(8..=2000).contains(&p.grid_points) {
-            return Err(Error::param(
-                "grid_points",
-                format!("{} is outside 8..=2000", p.grid_points),
-            ));
-        }
-        if p.starts > 100 {
-            return Err(Error::param("starts", format!("{} is above 100", p.starts)));
-        }
-        if !(1..=10_000).contains(&p.max_iter) {
-            return Err(Error::param(
-                "max_iter",
-                format!("{} is outside 1..=10000", p.max_iter),
-            ));
-        }
-        // Every parameter of the fit needs half a fit point (two residuals each) at least.
-        let n_params = p.den + p.num + 1 + usize::from(p.delay_max > p.delay_min);
-        if 2 * p.fit_points <= n_params {
-            return Err(Error::param(
-                "fit_points",
-                format!(
-                    "{} fit points give {} residuals, not more than the {n_params} parameters of \
-                     num = {}, den = {}; raise fit_points or lower the orders",
-                    p.fit_points,
-                    2 * p.fit_points,
-                    p.num,
-                    p.den
-                ),
-            ));
-        }
-        Ok(FreqValidParams(self))
-    }
-
-    /// Typed parameters from raw `KEY=VALUE` pairs (unknown keys refused).
-    pub fn from_raw(raw: &RawParams) -> Result<Self> {
-        raw.check_against(ID, &param_specs())?;
-        let d = FreqParams::default();
-        let weight = match raw
-            .choice("coherence_weight", &["book", "compat"])?
-            .as_deref()
-        {
-            Some("compat") => CoherenceWeight::Compat,
-            _ => CoherenceWeight::Book,
-        };
-        Ok(FreqParams {
-            num: raw.usize("num", MAX_ORDER)?.unwrap_or(d.num),
-            den: raw.usize("den", MAX_ORDER)?.unwrap_or(d.den),
-            delay_min: raw.float("delay_min", 0.0, 10.0)?.unwrap_or(d.delay_min),
-            delay_max: raw.float("delay_max", 0.0, 10.0)?.unwrap_or(d.delay_max),
-            w_min: raw.float("w_min", f64::MIN_POSITIVE, f64::MAX)?,
-            w_max: raw.float("w_max", f64::MIN_POSITIVE, f64::MAX)?,
-            coherence_min: raw
-                .float("coherence_min", 0.0, 1.0)?
-                .unwrap_or(d.coherence_min),
-            windows: raw.usize("windows", 10)?.unwrap_or(d.windows),
-            window_lengths: raw.float_list("window_lengths")?,
-            overlap: raw.float("overlap", 0.0, 0.9)?.unwrap_or(d.overlap),
-            fit_points: raw.usize("fit_points", 200)?.unwrap_or(d.fit_points),
-            grid_points: raw.usize("grid_points", 2000)?.unwrap_or(d.grid_points),
-            coherence_weight: weight,
-            starts: raw.usize("starts", 100)?.unwrap_or(d.starts),
-            max_iter: raw.usize("max_iter", 10_000)?.unwrap_or(d.max_iter),
-        })
-    }
-}
-
-/// The parameter table as published by [`FreqEstimator::info`].
-pub fn param_specs() -> Vec<ParamSpec> {
-    let int = |min, max| ParamKind::Int { min, max };
-    let float = |min, max| ParamKind::Float { min, max };
-    vec![
-        ParamSpec::new("num", Some("0"), int(0, 8), "numerator order (num <= den)"),
-        ParamSpec::new("den", Some("2"), int(0, 8), "denominator order"),
-        ParamSpec::new(
-            "delay_min",
-            Some("0"),
-            float(0.0, 10.0),
-            "lower bound of the delay (s)",
-        ),
-        ParamSpec::new(
-            "delay_max",
-            Some("0.1"),
-            float(0.0, 10.0),
-            "upper bound of the delay (s); equal bounds fix it",
-        ),
-        ParamSpec::new(
-            "w_min",
-            None,
-            float(0.0, f64::MAX),
-            "low end of the fit range (rad/s); default 8 pi / record length",
-        ),
-        ParamSpec::new(
-            "w_max",
-            None,
-            float(0.0, f64::MAX),
-            "high end of the fit range (rad/s), at most Nyquist; default half of Nyquist",
-        ),
-        ParamSpec::new(
-            "coherence_min",
-            Some("0.6"),
-            float(0.0, 0.999_999),
-            "fit points need at least this (partial) coherence",
-        ),
-        ParamSpec::new(
-            "windows",
-            Some("5"),
-            int(1, 10),
-            "number of composite window lengths",
-        ),
-        ParamSpec::new(
-            "window_lengths",
-            None,
-            ParamKind::FloatList,
-            "explicit window lengths (s), overriding the automatic ones",
-        ),
-        ParamSpec::new(
-            "overlap",
-            Some("0.5"),
-            float(0.0, 0.9),
-            "window overlap fraction",
-        ),
-        ParamSpec::new(
-            "fit_points",
-            Some("20"),
-            int(4, 200),
-            "number of log-spaced fit points",
-        ),
-        ParamSpec::new(
-            "grid_points",
-            Some("200"),
-            int(8, 2000),
-            "number of log-spaced frequencies of the reported response",
-        ),
-        ParamSpec::new(
-            "coherence_weight",
-            Some("book"),
-            ParamKind::Choice {
-                options: vec!["book".into(), "compat".into()],
-            },
-            "W_gamma with exp(-gamma^2) (book) or exp(-gamma^4) (compat)",
-        ),
-        ParamSpec::new(
-            "starts",
-            Some("8"),
-            int(0, 100),
-            "random restarts of the optimiser",
-        ),
-        ParamSpec::new(
-            "max_iter",
-            Some("200"),
-            int(1, 10_000),
-            "Levenberg-Marquardt iterations per start",
-        ),
-    ]
-}
 
 /// The measured and fitted response of one input on the reporting grid.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ResponseSeries {
     /// Frequencies (rad/s) where the response could be computed.
     pub w: Vec<f64>,
@@ -428,6 +114,10 @@ pub struct ResponseSeries {
     pub multiple_coherence: Vec<f64>,
     /// Coherence of this input with the other inputs.
     pub input_coherence: Vec<f64>,
+    /// With a reference: coherence of the reference with the input, `gamma_ru^2`.
+    pub coherence_ru: Vec<f64>,
+    /// With a reference: coherence of the reference with the output, `gamma_ry^2`.
+    pub coherence_ry: Vec<f64>,
     /// Fitted magnitude (dB).
     pub fit_mag_db: Vec<f64>,
     /// Fitted phase (deg), unwrapped and aligned with the measured phase.
@@ -445,7 +135,8 @@ pub struct FittedFreq {
     pub costs: Vec<Option<f64>>,
     /// Verdict of `cost`.
     pub verdict: Verdict,
-    /// Mean coherence of the first input over the fit range.
+    /// Mean selection coherence of the first input over the fit frequencies (0 where no
+    /// response could be computed).
     pub coherence_mean: f64,
     /// Poles with natural frequency and damping.
     pub poles: Vec<Pole>,
@@ -455,8 +146,14 @@ pub struct FittedFreq {
     pub responses: Vec<ResponseSeries>,
     /// Fit frequencies used per input.
     pub fit_w: Vec<Vec<f64>>,
-    /// Fit range (rad/s).
-    pub range: (f64, f64),
+    /// The fit band and how it was chosen.
+    pub band: Band,
+    /// How the response was estimated (directly, or from the reference).
+    pub method: Method,
+    /// The reference's name, with [`Method::Reference`].
+    pub reference: Option<String>,
+    /// What the feedback check found (without a reference).
+    pub feedback: Option<FeedbackCheck>,
     /// Window lengths (s) and segments averaged.
     pub windows: Vec<(f64, usize)>,
     /// Whether the best start converged.
@@ -467,6 +164,8 @@ pub struct FittedFreq {
     pub starts: usize,
     /// Things the user should know.
     pub warnings: Vec<String>,
+    /// Quality findings (`fit_cost_poor`, `low_coherence`, `closed_loop_suspected`).
+    pub findings: Vec<Reason>,
 }
 
 /// The estimator with checked parameters.
@@ -499,7 +198,7 @@ fn unwrap_deg(p: &[f64]) -> Vec<f64> {
     out
 }
 
-fn input_tag(r: usize) -> String {
+pub(crate) fn input_tag(r: usize) -> String {
     format!("u{}", r + 1)
 }
 
@@ -509,7 +208,9 @@ impl Freq {
         Freq { params }
     }
 
-    /// Fits the model to `data` (inputs and one output on a uniform grid).
+    /// Fits the model to `data` (inputs and one output on a uniform grid; with
+    /// `data.reference`, the plant from the closed loop's reference, see
+    /// [`crate::reference`]).
     pub fn fit(&self, data: &Dataset, ctx: &FitContext) -> Result<FittedFreq> {
         let p = self.params.get();
         let ts = data.sample_time;
@@ -528,73 +229,146 @@ impl Freq {
             )));
         }
         data.require_excited_inputs()?;
+        let name = |r: usize| {
+            data.input_names
+                .get(r)
+                .cloned()
+                .unwrap_or_else(|| input_tag(r))
+        };
+        let reference = data.reference.as_deref();
+        let ref_name = data
+            .reference_name
+            .clone()
+            .unwrap_or_else(|| "reference".into());
+        let method = if reference.is_some() {
+            Method::Reference
+        } else {
+            Method::Direct
+        };
+        if let Some(r) = reference {
+            check_reference(r, n, n_in, &ref_name)?;
+        }
         // Windows never span a gap: with segments, the record they fit in is the longest one.
         let ranges: Vec<std::ops::Range<usize>> =
             data.segments().iter().map(|s| s.rows()).collect();
         let longest = ranges.iter().map(|r| r.len()).max().unwrap_or(n);
         let record = longest as f64 * ts;
         let nyquist = PI / ts;
-        let w_max = p.w_max.unwrap_or(nyquist / 2.0);
-        if w_max > nyquist * (1.0 + 1e-12) {
+        let w_hi = p.w_max.unwrap_or(nyquist / 2.0);
+        if w_hi > nyquist * (1.0 + 1e-12) {
             return Err(Error::param(
                 "w_max",
                 format!(
-                    "{w_max} rad/s is above the Nyquist frequency {nyquist:.4} rad/s of \
+                    "{w_hi} rad/s is above the Nyquist frequency {nyquist:.4} rad/s of \
                      Ts = {ts} s; choose w_max <= {nyquist:.4}"
                 ),
             ));
         }
-        let w_min = p.w_min.unwrap_or(8.0 * PI / record);
-        if w_min >= w_max {
+        let mut warnings = Vec::new();
+        let windows_s = self.windows(&ranges, ts, record, w_hi, &mut warnings)?;
+        let t_long = windows_s.iter().copied().fold(0.0, f64::max);
+        let w_lo = p.w_min.unwrap_or(4.0 * PI / t_long);
+        if !(w_lo < w_hi) {
             return Err(Error::param(
                 "w_min",
                 format!(
-                    "w_min = {w_min:.4} rad/s is not below w_max = {w_max:.4} rad/s{}",
+                    "w_min = {w_lo:.4} rad/s is not below w_max = {w_hi:.4} rad/s{}",
                     if p.w_min.is_none() {
-                        " (the default w_min is 8 pi / record length: use a longer record or \
-                         give w_min)"
+                        " (the default w_min is two periods of the longest window with \
+                         enough averages: use a longer record or give w_min)"
                     } else {
                         ""
                     }
                 ),
             ));
         }
-        let mut warnings = Vec::new();
-        let windows_s = match &p.window_lengths {
-            Some(wl) => {
-                for t in wl {
-                    if *t > record / 2.0 && *t <= record {
-                        warnings.push(format!(
-                            "the window of {t} s is longer than half the record ({:.3} s): few \
-                             averages, a large random error (CIFER's guideline is at most half)",
-                            record / 2.0
-                        ));
-                    }
-                }
-                wl.clone()
-            }
-            None => {
-                let w = composite::auto_windows(record, ts, w_min, w_max, p.windows)?;
-                if w[0] > record / 2.0 * (1.0 + 1e-9) {
-                    warnings.push(format!(
-                        "the record ({record:.3} s) is short for w_min = {w_min} rad/s: the \
-                         longest window ({:.3} s) needs more than half of it, so the lowest \
-                         frequencies rest on very few averages",
-                        w[0]
-                    ));
-                }
-                w
-            }
+        let mut signals: Vec<&[f64]> = data.inputs.iter().map(Vec::as_slice).collect();
+        signals.push(&data.output);
+        if let Some(r) = reference {
+            signals.push(r);
+        }
+        let measure_on = |w: &[f64]| {
+            measure::measure(&signals, method, ts, &windows_s, p.overlap, w, &ranges)
         };
         ctx.check()?;
         ctx.progress(0.05, "composite spectra");
-        let grid = log_grid(w_min, w_max, p.grid_points);
-        let fit_w = log_grid(w_min, w_max, p.fit_points);
+
+        // The band: given, or from coherence on the analysis grid.
+        let from_data = p.w_min.is_none() || p.w_max.is_none();
+        let mut feedback = None;
+        let band = if from_data {
+            let agrid = band::analysis_grid(w_lo, w_hi);
+            let am = measure_on(&agrid)?;
+            let sel: Vec<f64> = am.points.iter().map(|m| m.select[0]).collect();
+            let (a, b) = band::coherent_band(&agrid, &sel, p.coherence_min).map_err(|e| {
+                Error::data(format!(
+                    "{} (input `{}`{})",
+                    e,
+                    name(0),
+                    match method {
+                        Method::Direct => String::new(),
+                        Method::Reference => format!(
+                            ", coherence min(r->u, r->y) with reference `{ref_name}`"
+                        ),
+                    }
+                ))
+            })?;
+            let lo = p.w_min.unwrap_or(agrid[a]);
+            let hi = p.w_max.unwrap_or(agrid[b]);
+            let source = if p.w_min.is_none() && p.w_max.is_none() {
+                BandSource::Coherence
+            } else {
+                BandSource::Mixed
+            };
+            let mut band = Band {
+                lo,
+                hi,
+                source,
+                coherent: None,
+            };
+            if method == Method::Direct {
+                let pts = band_points(&agrid, &am.points, &am.composite.random_error);
+                let fb =
+                    band::feedback_check(&pts, (a, b), p.coherence_min, p.num, p.den, p.delay_max);
+                if p.w_min.is_none()
+                    && let Some(r) = fb.raise_to
+                    && hi / r >= band::MIN_BAND_RATIO
+                {
+                    band.coherent = Some((lo, hi));
+                    band.lo = r;
+                }
+                feedback = Some(fb);
+            }
+            if !(band.lo < band.hi) {
+                return Err(Error::data(format!(
+                    "no usable fit band: the given end and the coherent range leave \
+                     [{:.4}, {:.4}] rad/s; give both w_min and w_max, or neither",
+                    band.lo, band.hi
+                )));
+            }
+            band
+        } else {
+            Band {
+                lo: w_lo,
+                hi: w_hi,
+                source: BandSource::Given,
+                coherent: None,
+            }
+        };
+
+        ctx.check()?;
+        ctx.progress(0.25, "composite spectra");
+        let (g_lo, g_hi) = if from_data {
+            (w_lo.min(band.lo), w_hi.max(band.hi))
+        } else {
+            (band.lo, band.hi)
+        };
+        let grid = log_grid(g_lo, g_hi, p.grid_points);
+        let fit_w = log_grid(band.lo, band.hi, p.fit_points);
         let mut w_all = grid.clone();
         w_all.extend_from_slice(&fit_w);
-        let mut signals: Vec<&[f64]> = data.inputs.iter().map(Vec::as_slice).collect();
-        signals.push(&data.output);
-        let comp = composite::composite_in(&signals, ts, &windows_s, p.overlap, &w_all, &ranges)?;
+        let meas = measure_on(&w_all)?;
+        let comp = &meas.composite;
         if comp.below_two_periods > 0 {
             warnings.push(format!(
                 "{} of the frequencies lie below two periods of the longest window ({:.3} s): \
@@ -605,13 +379,22 @@ impl Freq {
         }
         ctx.check()?;
         ctx.progress(0.4, "conditioning");
-        let cond: Vec<Conditioned> = (0..w_all.len())
-            .map(|k| miso::condition(comp.matrix.block(k), n_in))
-            .collect();
-        let (grid_cond, fit_cond) = cond.split_at(grid.len());
-        self.check_conditioning(grid_cond, &grid, n_in, &mut warnings);
+        let (grid_m, fit_m) = meas.points.split_at(grid.len());
+        measure::conditioning_warnings(grid_m, &grid, &mut warnings);
+        if feedback.is_none() && method == Method::Direct {
+            // A given band: look for the signature over it, on the reporting grid.
+            let pts = band_points(&grid, grid_m, &comp.random_error);
+            feedback = Some(band::feedback_check(
+                &pts,
+                (0, grid.len() - 1),
+                p.coherence_min,
+                p.num,
+                p.den,
+                p.delay_max,
+            ));
+        }
 
-        // Fit points per input: valid frequencies with enough partial coherence.
+        // Fit points per input: valid frequencies with enough coherence.
         let mut points: Vec<FitPoints> = Vec::with_capacity(n_in);
         for r in 0..n_in {
             let mut fp = FitPoints {
@@ -619,32 +402,26 @@ impl Freq {
                 h: Vec::new(),
                 coherence: Vec::new(),
             };
-            for (w, c) in fit_w.iter().zip(fit_cond) {
+            for (w, c) in fit_w.iter().zip(fit_m) {
                 let h = c.h[r];
                 if c.valid
-                    && c.partial[r] >= p.coherence_min
+                    && c.select[r] >= p.coherence_min
                     && h.norm() > 0.0
                     && h.norm().is_finite()
                 {
                     fp.w.push(*w);
                     fp.h.push(h);
-                    fp.coherence.push(c.partial[r]);
+                    fp.coherence.push(c.weight[r]);
                 }
             }
             points.push(fp);
         }
         let best_coh = |r: usize| -> (f64, f64) {
             grid.iter()
-                .zip(grid_cond)
+                .zip(grid_m)
                 .filter(|(_, c)| c.valid)
-                .map(|(w, c)| (c.partial[r], *w))
-                .fold((0.0, w_min), |a, b| if b.0 > a.0 { b } else { a })
-        };
-        let name = |r: usize| {
-            data.input_names
-                .get(r)
-                .cloned()
-                .unwrap_or_else(|| input_tag(r))
+                .map(|(w, c)| (c.select[r], *w))
+                .fold((0.0, band.lo), |a, b| if b.0 > a.0 { b } else { a })
         };
         let n_fit0 = points[0].w.len();
         let n_par_resp = p.num + 1;
@@ -652,10 +429,12 @@ impl Freq {
         if n_fit0 == 0 {
             let (g, w) = best_coh(0);
             return Err(Error::data(format!(
-                "no fit frequency in [{w_min:.4}, {w_max:.4}] rad/s reaches coherence_min = {} \
-                 for input `{}` (the best coherence is {g:.3} at {w:.3} rad/s); the output does \
-                 not respond linearly to the input there: choose a range where the input \
-                 excites the output, or lower coherence_min",
+                "no fit frequency in [{:.4}, {:.4}] rad/s reaches coherence_min = {} for input \
+                 `{}` (the best coherence is {g:.3} at {w:.3} rad/s); the output does not \
+                 respond linearly to the input there: choose a range where the input excites \
+                 the output, or lower coherence_min",
+                band.lo,
+                band.hi,
                 p.coherence_min,
                 name(0)
             )));
@@ -700,6 +479,8 @@ impl Freq {
                 p.coherence_min
             ));
         }
+        let coherence_mean =
+            fit_m.iter().map(|c| c.select[0]).sum::<f64>() / fit_m.len().max(1) as f64;
 
         ctx.check()?;
         ctx.progress(0.5, "transfer-function fit");
@@ -712,6 +493,16 @@ impl Freq {
         );
         let best = self.minimise(&problem, &points, data, ctx)?;
         let (den, num, tau, scale) = problem.to_physical(&best.x);
+        let all_finite = den.iter().chain(num.iter().flatten()).all(|v| v.is_finite())
+            && tau.is_finite();
+        if !all_finite {
+            return Err(Error::data(format!(
+                "the transfer-function fit over [{:.4}, {:.4}] rad/s diverged (non-finite \
+                 coefficients): the measured response does not support num = {}, den = {}; \
+                 lower the orders or narrow the band",
+                band.lo, band.hi, p.num, p.den
+            )));
+        }
         let std = navfit::standard_errors(&problem, &best.x);
         if std.is_none() {
             warnings.push(
@@ -723,6 +514,12 @@ impl Freq {
         let costs = problem.costs(&best.x);
         let active_costs: Vec<f64> = costs.iter().flatten().copied().collect();
         let cost = active_costs.iter().sum::<f64>() / active_costs.len().max(1) as f64;
+        if !cost.is_finite() {
+            return Err(Error::data(
+                "the NAVFIT cost of the best fit is not finite; lower the orders or check the \
+                 data",
+            ));
+        }
         let verdict = Verdict::of(cost);
         if n_in > 1 {
             for (r, c) in costs.iter().enumerate() {
@@ -737,12 +534,6 @@ impl Freq {
                 }
             }
         }
-        if verdict == Verdict::Poor {
-            warnings.push(format!(
-                "NAVFIT cost J = {cost:.1} is above 100 (poor): the model does not follow the \
-                 measured response; try other orders, delay bounds or fit range"
-            ));
-        }
         let tol = 1e-6 * (p.delay_max - p.delay_min).max(1e-9);
         if p.delay_max > p.delay_min
             && ((tau - p.delay_min).abs() < tol || (p.delay_max - tau).abs() < tol)
@@ -752,17 +543,37 @@ impl Freq {
                 p.delay_min, p.delay_max
             ));
         }
-        let poles = sysid_core::poles::continuous_poles(&den);
+        let poles: Vec<Pole> = sysid_core::poles::continuous_poles(&den)
+            .into_iter()
+            .filter(|pl| pl.re.is_finite() && pl.im.is_finite())
+            .collect();
         for pole in &poles {
             if let Some(wn) = pole.wn
-                && (wn < w_min / 2.0 || wn > 2.0 * w_max)
+                && (wn < band.lo / 2.0 || wn > 2.0 * band.hi)
             {
                 warnings.push(format!(
                     "a pole with natural frequency {wn:.3} rad/s lies well outside the fit \
-                     range [{w_min:.3}, {w_max:.3}] rad/s: the data do not determine it"
+                     band [{:.3}, {:.3}] rad/s: the data do not determine it",
+                    band.lo, band.hi
                 ));
             }
         }
+        if let Some(fb) = feedback.as_mut() {
+            let pts = band_points(&grid, grid_m, &comp.random_error);
+            let model = |w: f64| problem.response(&best.x, 0, w);
+            (fb.rising_low, fb.rising_high) =
+                band::edge_slopes(&pts, (band.lo, band.hi), p.coherence_min, &model);
+        }
+        let findings = findings::findings(&findings::Judged {
+            cost,
+            coherence_mean,
+            passed: n_fit0,
+            fit_points: p.fit_points,
+            threshold: p.coherence_min,
+            band: &band,
+            feedback: feedback.as_ref(),
+            input: &name(0),
+        });
 
         // Parameters by METHODS.md 0 names.
         let mut parameters = Vec::new();
@@ -803,18 +614,17 @@ impl Freq {
                 None
             },
         });
+        for prm in &mut parameters {
+            if prm.std.is_some_and(|s| !s.is_finite()) {
+                prm.std = None;
+            }
+        }
 
         // Plot-ready responses on the grid.
         let responses: Vec<ResponseSeries> = (0..n_in)
-            .map(|r| Self::series(&problem, &best.x, r, &grid, grid_cond))
+            .map(|r| series(&problem, &best.x, r, &grid, grid_m))
             .collect();
-        let on_axis: Vec<f64> = grid_cond
-            .iter()
-            .filter(|c| c.valid)
-            .map(|c| c.partial[0])
-            .collect();
-        let coherence_mean = on_axis.iter().sum::<f64>() / on_axis.len().max(1) as f64;
-        let dropped = grid_cond.iter().filter(|c| !c.valid).count();
+        let dropped = grid_m.iter().filter(|c| !c.valid).count();
         if dropped > 0 {
             warnings.push(format!(
                 "{dropped} of the {} reported frequencies have no response (an input without \
@@ -837,7 +647,10 @@ impl Freq {
             parameters,
             responses,
             fit_w: points.iter().map(|f| f.w.clone()).collect(),
-            range: (w_min, w_max),
+            band,
+            method,
+            reference: reference.map(|_| ref_name),
+            feedback,
             windows: comp
                 .window_lens
                 .iter()
@@ -848,98 +661,52 @@ impl Freq {
             iterations: best.iterations,
             starts: best.starts,
             warnings,
+            findings,
         })
     }
 
-    fn check_conditioning(
+    /// Window lengths (s): given, CIFER's automatic lengths for a given low end, or the
+    /// band analysis's (enough averages for an honest coherence, [`crate::band`]).
+    fn windows(
         &self,
-        grid_cond: &[Conditioned],
-        grid: &[f64],
-        n_in: usize,
+        ranges: &[std::ops::Range<usize>],
+        ts: f64,
+        record: f64,
+        w_hi: f64,
         warnings: &mut Vec<String>,
-    ) {
-        if n_in < 2 {
-            return;
-        }
-        let mut high = 0;
-        let mut worst = (0.0, 0.0);
-        for (c, w) in grid_cond.iter().zip(grid) {
-            let m = c.input_coherence.iter().copied().fold(0.0, f64::max);
-            if m >= INPUT_COHERENCE_WARN {
-                high += 1;
+    ) -> Result<Vec<f64>> {
+        let p = self.params.get();
+        if let Some(wl) = &p.window_lengths {
+            for t in wl {
+                if *t > record / 2.0 && *t <= record {
+                    warnings.push(format!(
+                        "the window of {t} s is longer than half the record ({:.3} s): few \
+                         averages, a large random error (CIFER's guideline is at most half)",
+                        record / 2.0
+                    ));
+                }
             }
-            if m > worst.0 {
-                worst = (m, *w);
-            }
+            return Ok(wl.clone());
         }
-        let singular = grid_cond.iter().filter(|c| !c.valid).count();
-        if high > 0 {
-            warnings.push(format!(
-                "the inputs are strongly correlated at {high} of {} frequencies (input \
-                 coherence >= {INPUT_COHERENCE_WARN}, up to {:.3} at {:.3} rad/s): the \
-                 conditioned responses there rest on a small independent part of the inputs \
-                 and cannot be fully trusted; excite the axes separately",
-                grid.len(),
-                worst.0,
-                worst.1
-            ));
-        }
-        if singular > 0 {
-            warnings.push(format!(
-                "at {singular} frequencies the inputs are linearly dependent (or carry no power): \
-                 their effects cannot be separated there"
-            ));
-        }
-    }
-
-    fn series(
-        problem: &Problem,
-        x: &[f64],
-        r: usize,
-        grid: &[f64],
-        cond: &[Conditioned],
-    ) -> ResponseSeries {
-        let mut s = ResponseSeries {
-            w: Vec::new(),
-            mag_db: Vec::new(),
-            phase_deg: Vec::new(),
-            coherence: Vec::new(),
-            ordinary_coherence: Vec::new(),
-            multiple_coherence: Vec::new(),
-            input_coherence: Vec::new(),
-            fit_mag_db: Vec::new(),
-            fit_phase_deg: Vec::new(),
+        let Some(w_min) = p.w_min else {
+            return band::analysis_windows(ranges, ts, p.overlap, w_hi, p.windows);
         };
-        let mut fit_ph = Vec::new();
-        let mut meas_ph = Vec::new();
-        for (w, c) in grid.iter().zip(cond) {
-            let h = c.h[r];
-            let t = problem.response(x, r, *w);
-            let ok = c.valid && h.norm() > 0.0 && h.norm().is_finite();
-            let fit_ok = t.norm() > 0.0 && t.norm().is_finite();
-            if !(ok && (fit_ok || !problem.active[r])) {
-                continue;
-            }
-            s.w.push(*w);
-            s.mag_db.push(20.0 * h.norm().log10());
-            meas_ph.push(h.arg().to_degrees());
-            s.coherence.push(c.partial[r]);
-            s.ordinary_coherence.push(c.ordinary[r]);
-            s.multiple_coherence.push(c.multiple);
-            s.input_coherence.push(c.input_coherence[r]);
-            if fit_ok {
-                s.fit_mag_db.push(20.0 * t.norm().log10());
-                fit_ph.push(t.arg().to_degrees());
-            }
+        if w_min >= w_hi {
+            return Err(Error::param(
+                "w_min",
+                format!("w_min = {w_min:.4} rad/s is not below w_max = {w_hi:.4} rad/s"),
+            ));
         }
-        s.phase_deg = unwrap_deg(&meas_ph);
-        let mut f = unwrap_deg(&fit_ph);
-        if let (Some(m0), Some(f0)) = (s.phase_deg.first(), f.first()) {
-            let shift = 360.0 * ((m0 - f0) / 360.0).round();
-            f.iter_mut().for_each(|v| *v += shift);
+        let w = composite::auto_windows(record, ts, w_min, w_hi, p.windows)?;
+        if w[0] > record / 2.0 * (1.0 + 1e-9) {
+            warnings.push(format!(
+                "the record ({record:.3} s) is short for w_min = {w_min} rad/s: the longest \
+                 window ({:.3} s) needs more than half of it, so the lowest frequencies rest on \
+                 very few averages",
+                w[0]
+            ));
         }
-        s.fit_phase_deg = f;
-        s
+        Ok(w)
     }
 
     fn minimise(
@@ -986,7 +753,10 @@ impl Freq {
         let mut runs = 0;
         let total = seeds.len() + p.starts;
         let consider = |r: navfit::LmResult, best: &mut Option<navfit::LmResult>| {
-            if r.cost.is_finite() && best.as_ref().is_none_or(|b| r.cost < b.cost) {
+            if r.cost.is_finite()
+                && r.x.iter().all(|v| v.is_finite())
+                && best.as_ref().is_none_or(|b| r.cost < b.cost)
+            {
                 *best = Some(r);
             }
         };
@@ -1034,94 +804,107 @@ impl Freq {
     }
 }
 
+/// Refuses a reference that cannot identify the plant.
+fn check_reference(r: &[f64], n: usize, n_in: usize, name: &str) -> Result<()> {
+    if n_in > 1 {
+        return Err(Error::arg(
+            "--reference",
+            format!(
+                "one reference (`{name}`) cannot separate {n_in} inputs: its cross spectra give \
+                 one equation per frequency for {n_in} unknown responses; fit one input at a \
+                 time with --reference, or leave --reference out to condition the inputs on \
+                 each other (open loop)"
+            ),
+        ));
+    }
+    if r.len() != n {
+        return Err(Error::arg(
+            "--reference",
+            format!("the reference `{name}` has {} samples, the output {n}", r.len()),
+        ));
+    }
+    if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+        return Err(Error::arg(
+            "--reference",
+            format!("the reference `{name}` is not finite at sample {k}"),
+        ));
+    }
+    let (lo, hi) = r
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(*v), hi.max(*v))
+        });
+    if hi - lo <= 1e-12 * lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE) {
+        return Err(Error::arg(
+            "--reference",
+            format!(
+                "the reference `{name}` is constant over the window: it does not excite the \
+                 loop; choose a window where it moves or another reference channel"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The first input's measured points for the band and feedback checks.
+fn band_points(w: &[f64], m: &[Measured], random_error: &[f64]) -> Vec<band::Point> {
+    w.iter()
+        .zip(m)
+        .zip(random_error)
+        .map(|((w, c), e)| band::Point {
+            w: *w,
+            h: c.h[0],
+            coherence: if c.valid { c.select[0] } else { 0.0 },
+            random_error: *e,
+            input_power: c.input_power,
+        })
+        .collect()
+}
+
+/// The measured and fitted response of input `r` on the reporting grid.
+fn series(problem: &Problem, x: &[f64], r: usize, grid: &[f64], m: &[Measured]) -> ResponseSeries {
+    let mut s = ResponseSeries::default();
+    let mut fit_ph = Vec::new();
+    let mut meas_ph = Vec::new();
+    for (w, c) in grid.iter().zip(m) {
+        let h = c.h[r];
+        let t = problem.response(x, r, *w);
+        let ok = c.valid && h.norm() > 0.0 && h.norm().is_finite();
+        let fit_ok = t.norm() > 0.0 && t.norm().is_finite();
+        if !(ok && (fit_ok || !problem.active[r])) {
+            continue;
+        }
+        s.w.push(*w);
+        s.mag_db.push(20.0 * h.norm().log10());
+        meas_ph.push(h.arg().to_degrees());
+        s.coherence.push(c.select[r]);
+        s.ordinary_coherence.push(c.ordinary[r]);
+        s.multiple_coherence.push(c.multiple);
+        s.input_coherence.push(c.input_coherence[r]);
+        if let Some((ru, ry)) = c.reference {
+            s.coherence_ru.push(ru);
+            s.coherence_ry.push(ry);
+        }
+        if fit_ok {
+            s.fit_mag_db.push(20.0 * t.norm().log10());
+            fit_ph.push(t.arg().to_degrees());
+        }
+    }
+    s.phase_deg = unwrap_deg(&meas_ph);
+    let mut f = unwrap_deg(&fit_ph);
+    if let (Some(m0), Some(f0)) = (s.phase_deg.first(), f.first()) {
+        let shift = 360.0 * ((m0 - f0) / 360.0).round();
+        f.iter_mut().for_each(|v| *v += shift);
+    }
+    s.fit_phase_deg = f;
+    s
+}
+
 struct Best {
     x: Vec<f64>,
     converged: bool,
     iterations: usize,
     starts: usize,
-}
-
-fn finite(v: &[f64]) -> Vec<f64> {
-    v.iter()
-        .map(|x| if x.is_finite() { *x } else { 0.0 })
-        .collect()
-}
-
-impl FittedFreq {
-    /// The core representation: a `transfer_function` model, the NAVFIT metrics in
-    /// `diagnostics.extra["metrics"]` (moved to `metrics.estimation` by
-    /// `sysid_core::FitReport`), and `series.frequency_response` (first input; further inputs
-    /// as `frequency_response_u2`, ...).
-    pub fn into_fitted_model(self) -> FittedModel {
-        let unstable = self.poles.iter().any(|p| p.re > 0.0);
-        let mut extra = BTreeMap::new();
-        extra.insert(
-            "metrics".into(),
-            json!({
-                "cost": self.cost,
-                "cost_verdict": self.verdict.as_str(),
-                "coherence_mean": self.coherence_mean,
-            }),
-        );
-        extra.insert(
-            "navfit".into(),
-            json!({
-                "cost_per_input": self.costs,
-                "fit_range": [self.range.0, self.range.1],
-                "fit_points_used": self.fit_w.iter().map(Vec::len).collect::<Vec<_>>(),
-                "starts": self.starts,
-            }),
-        );
-        extra.insert(
-            "windows".into(),
-            serde_json::Value::Array(
-                self.windows
-                    .iter()
-                    .map(|(t, s)| json!({"length_s": t, "segments": s}))
-                    .collect(),
-            ),
-        );
-        let mut series = BTreeMap::new();
-        for (r, s) in self.responses.iter().enumerate() {
-            let key = if r == 0 {
-                "frequency_response".to_string()
-            } else {
-                format!("frequency_response_{}", input_tag(r))
-            };
-            series.insert(
-                key,
-                json!({
-                    "w": finite(&s.w),
-                    "mag_db": finite(&s.mag_db),
-                    "phase_deg": finite(&s.phase_deg),
-                    "coherence": finite(&s.coherence),
-                    "ordinary_coherence": finite(&s.ordinary_coherence),
-                    "multiple_coherence": finite(&s.multiple_coherence),
-                    "input_coherence": finite(&s.input_coherence),
-                    "fit_mag_db": finite(&s.fit_mag_db),
-                    "fit_phase_deg": finite(&s.fit_phase_deg),
-                    "fit_w": finite(&self.fit_w[r]),
-                }),
-            );
-        }
-        FittedModel {
-            estimator: ID.into(),
-            estimator_version: VERSION,
-            model: Model::TransferFunction(self.tf),
-            parameters: self.parameters,
-            diagnostics: Diagnostics {
-                converged: Some(self.converged),
-                iterations: Some(self.iterations),
-                condition_number: None,
-                poles: self.poles,
-                unstable,
-                warnings: self.warnings,
-                extra,
-                findings: Vec::new(),
-            },
-            series,
-        }
-    }
 }
 
 /// The `freq` estimator on raw parameters (the object-safe plugin).

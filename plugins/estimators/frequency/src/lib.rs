@@ -30,17 +30,24 @@
 //! What it is not: no state-space identification (CIFER's DERIVID), no real-time or recursive
 //! spectra, no frequency-sweep design, no log decoding.
 
+pub mod band;
 pub mod composite;
 pub mod estimator;
+pub mod findings;
+pub mod measure;
 pub mod miso;
 pub mod navfit;
+mod output;
+pub mod params;
+pub mod reference;
 pub mod seed;
 pub mod spectra;
 
 #[cfg(test)]
 mod segment_tests;
 
-pub use estimator::{FittedFreq, Freq, FreqEstimator, FreqParams, FreqValidParams, Verdict};
+pub use estimator::{FittedFreq, Freq, FreqEstimator, Verdict};
+pub use params::{FreqParams, FreqValidParams};
 
 /// The estimators of this crate, for the registry.
 pub fn estimators() -> Vec<Box<dyn sysid_core::Estimator>> {

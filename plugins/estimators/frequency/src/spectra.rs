@@ -236,8 +236,9 @@ pub fn welch(x: &[f64], y: &[f64], ts: f64, seg: &Segmenting) -> Result<WelchSpe
 /// `|gxy|^2 / (gxx gyy)`, clamped to [0, 1], and 0 when either density is zero.
 pub fn coherence_of(gxx: f64, gyy: f64, gxy: Complex64) -> f64 {
     let d = gxx * gyy;
-    if d > 0.0 && d.is_finite() {
-        (gxy.norm_sqr() / d).clamp(0.0, 1.0)
+    let c = gxy.norm_sqr() / d;
+    if d > 0.0 && d.is_finite() && c.is_finite() {
+        c.clamp(0.0, 1.0)
     } else {
         0.0
     }
