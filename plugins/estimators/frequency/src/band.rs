@@ -203,10 +203,13 @@ pub fn widest_run(w: &[f64], pass: &[bool]) -> Option<(usize, usize)> {
     runs(pass)
         .into_iter()
         .map(|(a, b)| ((a, b), (w[b] / w[a]).ln()))
-        .fold(None, |best: Option<((usize, usize), f64)>, (r, width)| match best {
-            Some((_, bw)) if bw >= width => best,
-            _ => Some((r, width)),
-        })
+        .fold(
+            None,
+            |best: Option<((usize, usize), f64)>, (r, width)| match best {
+                Some((_, bw)) if bw >= width => best,
+                _ => Some((r, width)),
+            },
+        )
         .map(|(r, _)| r)
 }
 
@@ -215,12 +218,12 @@ pub fn widest_run(w: &[f64], pass: &[bool]) -> Option<(usize, usize)> {
 /// Errors when no frequency passes or the widest run is narrower than [`MIN_BAND_RATIO`].
 pub fn coherent_band(w: &[f64], coh: &[f64], threshold: f64) -> Result<(usize, usize)> {
     let pass: Vec<bool> = coh.iter().map(|c| *c >= threshold).collect();
-    let (best_c, best_w) = coh
-        .iter()
-        .zip(w)
-        .fold((0.0, w.first().copied().unwrap_or(0.0)), |a, (c, w)| {
-            if *c > a.0 { (*c, *w) } else { a }
-        });
+    let (best_c, best_w) =
+        coh.iter()
+            .zip(w)
+            .fold((0.0, w.first().copied().unwrap_or(0.0)), |a, (c, w)| {
+                if *c > a.0 { (*c, *w) } else { a }
+            });
     let lo = w.first().copied().unwrap_or(0.0);
     let hi = w.last().copied().unwrap_or(0.0);
     let Some((a, b)) = widest_run(w, &pass) else {
@@ -365,12 +368,9 @@ pub fn feedback_check(
     }
     // Coherence below the band while the input carries power there.
     if a > 0 {
-        let in_band_power = band.iter().map(|(_, p)| p.input_power).sum::<f64>()
-            / band.len().max(1) as f64;
-        let below: Vec<&Point> = pts[..a]
-            .iter()
-            .filter(|p| p.w >= pts[a].w / 2.0)
-            .collect();
+        let in_band_power =
+            band.iter().map(|(_, p)| p.input_power).sum::<f64>() / band.len().max(1) as f64;
+        let below: Vec<&Point> = pts[..a].iter().filter(|p| p.w >= pts[a].w / 2.0).collect();
         if !below.is_empty() {
             let mean_c = below.iter().map(|p| p.coherence).sum::<f64>() / below.len() as f64;
             let mean_p = below.iter().map(|p| p.input_power).sum::<f64>() / below.len() as f64;
@@ -461,14 +461,15 @@ mod tests {
             .iter()
             .map(|w| if (10.0..15.0).contains(w) { 0.9 } else { 0.2 })
             .collect();
-        let err = coherent_band(&w, &coh, 0.6)
-            .unwrap_err()
-            .to_string();
+        let err = coherent_band(&w, &coh, 0.6).unwrap_err().to_string();
         assert!(err.contains("narrower than an octave"), "{err}");
         let none = coherent_band(&w, &vec![0.1; w.len()], 0.6)
             .unwrap_err()
             .to_string();
-        assert!(none.contains("reaches coherence_min = 0.6 nowhere"), "{none}");
+        assert!(
+            none.contains("reaches coherence_min = 0.6 nowhere"),
+            "{none}"
+        );
     }
 
     #[test]

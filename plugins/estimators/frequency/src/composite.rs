@@ -141,7 +141,11 @@ pub fn composite_weighted(
 ) -> Result<Composite> {
     let coherence = |b: &[Complex64]| {
         let g = coherence(b);
-        if g.is_finite() { g.clamp(0.0, 1.0) } else { 0.0 }
+        if g.is_finite() {
+            g.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
     };
     // The longest stretch a window can lie in: the record, or its longest segment.
     let n = ranges.iter().map(|r| r.len()).max().unwrap_or(0);

@@ -10,6 +10,27 @@
 //! responses by minimising the sum of their NAVFIT costs (see [`crate::navfit`]). With one input
 //! that is the textbook single-response fit.
 //!
+//! # The measured response and the band
+//!
+//! Open loop (no reference): `H = Gxx^-1 Gxy` per frequency ([`crate::miso`]). With
+//! `Dataset::reference` (the CLI's `--reference`, the job field `reference`): the plant from
+//! the closed loop's external input, `G = S_ry / S_ru` ([`crate::reference`], one input only).
+//! Without `w_min`/`w_max` the fit band is the widest contiguous range where the coherence
+//! reaches `coherence_min` ([`crate::band`]); explicit `w_min`/`w_max` win (one given end
+//! keeps the other from coherence). Without a reference the estimator looks for the feedback
+//! signature and, when the band came from coherence, starts it above the low stretch whose
+//! phase no stable positive-gain model of these orders can have. The report states the band:
+//! `metrics.estimation.fit_band_min`/`fit_band_max` (rad/s), `band_source`
+//! (`coherence|given|mixed`), `coherent_band_min`/`coherent_band_max` when the low end was
+//! raised, `response_method` (`input_output|reference_ratio`) and `reference`.
+//!
+//! # Findings
+//!
+//! `diagnostics.findings` ([`crate::findings`]): `fit_cost_poor` (J > 100), `low_coherence`
+//! (mean coherence over the fit frequencies below the threshold, or fewer than half of them
+//! reach it), `closed_loop_suspected` (no reference and the feedback signature; the message
+//! advises `--reference`).
+//!
 //! # Parameters
 //!
 //! | Name | Default | Purpose | Range |
@@ -17,49 +38,57 @@
 //! | `num` | 0 | numerator order | 0..=8, `num <= den` |
 //! | `den` | 2 | denominator order | 0..=8 |
 //! | `delay_min` | 0 | lower delay bound (s) | [0, 10] |
-//! | `delay_max` | 0.1 | upper delay bound (s); equal bounds fix the delay | [0, 10] |
-//! | `w_min` | `8 pi / T` | low end of the fit range (rad/s) | > 0 |
-//! | `w_max` | `pi / (2 Ts)` | high end of the fit range (rad/s) | <= `pi / Ts` |
-//! | `coherence_min` | 0.6 | fit points need at least this (partial) coherence | [0, 1) |
+//! | `delay_max` | 0.1 | upper delay bound (s); equal bounds fix the delay; also bounds the phase the feedback check allows | [0, 10] |
+//! | `w_min` | coherent band | low end of the fit band (rad/s); the analysis starts at two periods of the longest window with 8 averages | > 0 |
+//! | `w_max` | coherent band | high end of the fit band (rad/s); the analysis ends at `pi / (2 Ts)` | <= `pi / Ts` |
+//! | `coherence_min` | 0.6 | band and fit points need at least this coherence (partial with several inputs; with a reference both `gamma_ru^2` and `gamma_ry^2`) | [0, 1) |
 //! | `windows` | 5 | number of composite window lengths (automatic lengths) | 1..=10 |
 //! | `window_lengths` | automatic | window lengths (s), overrides `windows` | each <= record |
 //! | `overlap` | 0.5 | window overlap fraction | [0, 0.9] |
-//! | `fit_points` | 20 | `n_omega`, log-spaced fit frequencies | 4..=200 |
-//! | `grid_points` | 200 | log-spaced frequencies of the reported response | 8..=2000 |
+//! | `fit_points` | 20 | `n_omega`, log-spaced fit frequencies over the band | 4..=200 |
+//! | `grid_points` | 200 | log-spaced frequencies of the reported response (over the analysed range) | 8..=2000 |
 //! | `coherence_weight` | `book` | `book`: `exp(-gamma^2)`; `compat`: `exp(-gamma^4)` | book\|compat |
 //! | `starts` | 8 | random restarts around the best seed | 0..=100 |
 //! | `max_iter` | 200 | Levenberg-Marquardt iterations per start | 1..=10000 |
 //!
-//! Automatic windows: see [`crate::composite::auto_windows`].
+//! Automatic windows: with `w_min` given, [`crate::composite::auto_windows`] (CIFER: the
+//! longest at most half the record); without, [`crate::band::analysis_windows`] (the longest
+//! with at least 8 averages, so that the coherence that chooses the band means something).
 //!
 //! # Errors
 //!
 //! Invalid parameters (unknown keys, out of range, `num > den`, `delay_min > delay_max`,
 //! `w_min >= w_max`) at check time; at fit time: `w_max` above the Nyquist frequency, a record
-//! too short for `w_min`, a window longer than the record, a constant input, no fit point with
-//! enough coherence (e.g. an output unrelated to the input), and orders needing more
-//! parameters than the fit points can determine. Each error names the parameter and the fix.
+//! too short for `w_min` or for 8 averaged windows, a window longer than the record, a
+//! constant input, no usable band (no coherent frequency, e.g. an output unrelated to the
+//! input, or a coherent range narrower than an octave), no fit point with enough coherence,
+//! orders needing more parameters than the fit points can determine, a fit that diverges
+//! (non-finite coefficients), and with a reference: several inputs, a constant or
+//! non-finite reference (`--reference`). Each error names the parameter and the fix; no
+//! non-finite number reaches the model.
 
 use std::f64::consts::PI;
 
 use sysid_core::quality::Reason;
 use sysid_core::{
-    Dataset, Error, Estimator, EstimatorInfo, FitContext, FittedModel, Parameter, Pole,
-    RawParams, Result, TransferFunction,
+    Dataset, Error, Estimator, EstimatorInfo, FitContext, FittedModel, Parameter, Pole, RawParams,
+    Result, TransferFunction,
 };
 
 use crate::band::{self, Band, BandSource, FeedbackCheck};
 use crate::composite;
 use crate::findings;
-use crate::measure::{self, Measured, Method};
+use crate::measure::{self, Method};
 use crate::navfit::{self, FitPoints, Problem};
 use crate::params::{FreqParams, FreqValidParams, param_specs};
-use crate::seed;
+use crate::{output, reference, solve};
 
 /// Stable estimator id.
 pub const ID: &str = "freq";
-/// Estimator version: bump when the same input can give a different model.
-pub const VERSION: u32 = 1;
+/// Estimator version: bump when the same input can give a different model. 2: the band
+/// defaults to the coherent range (was `[8 pi / T, pi / (2 Ts)]`), windows of the default
+/// band keep at least 8 averages, the reference-ratio estimate in closed loop.
+pub const VERSION: u32 = 2;
 /// Highest numerator or denominator order.
 pub const MAX_ORDER: usize = 8;
 
@@ -95,7 +124,6 @@ impl Verdict {
         }
     }
 }
-
 
 /// The measured and fitted response of one input on the reporting grid.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -184,20 +212,6 @@ fn log_grid(lo: f64, hi: f64, n: usize) -> Vec<f64> {
         .collect()
 }
 
-fn unwrap_deg(p: &[f64]) -> Vec<f64> {
-    let mut out = Vec::with_capacity(p.len());
-    let mut offset = 0.0;
-    for (i, v) in p.iter().enumerate() {
-        if i > 0 {
-            let prev = p[i - 1];
-            let d = v - prev;
-            offset -= 360.0 * (d / 360.0).round();
-        }
-        out.push(v + offset);
-    }
-    out
-}
-
 pub(crate) fn input_tag(r: usize) -> String {
     format!("u{}", r + 1)
 }
@@ -246,7 +260,20 @@ impl Freq {
             Method::Direct
         };
         if let Some(r) = reference {
-            check_reference(r, n, n_in, &ref_name)?;
+            reference::check_reference(r, n, n_in, &ref_name)?;
+        }
+        let mut named: Vec<(&str, &[f64])> = data
+            .input_names
+            .iter()
+            .map(String::as_str)
+            .zip(data.inputs.iter().map(Vec::as_slice))
+            .collect();
+        named.push((&data.output_name, &data.output));
+        if let Some(r) = reference {
+            named.push((&ref_name, r));
+        }
+        for (nm, x) in named {
+            check_scale(nm, x)?;
         }
         // Windows never span a gap: with segments, the record they fit in is the longest one.
         let ranges: Vec<std::ops::Range<usize>> =
@@ -268,7 +295,7 @@ impl Freq {
         let windows_s = self.windows(&ranges, ts, record, w_hi, &mut warnings)?;
         let t_long = windows_s.iter().copied().fold(0.0, f64::max);
         let w_lo = p.w_min.unwrap_or(4.0 * PI / t_long);
-        if !(w_lo < w_hi) {
+        if w_lo >= w_hi {
             return Err(Error::param(
                 "w_min",
                 format!(
@@ -287,9 +314,8 @@ impl Freq {
         if let Some(r) = reference {
             signals.push(r);
         }
-        let measure_on = |w: &[f64]| {
-            measure::measure(&signals, method, ts, &windows_s, p.overlap, w, &ranges)
-        };
+        let measure_on =
+            |w: &[f64]| measure::measure(&signals, method, ts, &windows_s, p.overlap, w, &ranges);
         ctx.check()?;
         ctx.progress(0.05, "composite spectra");
 
@@ -307,9 +333,8 @@ impl Freq {
                     name(0),
                     match method {
                         Method::Direct => String::new(),
-                        Method::Reference => format!(
-                            ", coherence min(r->u, r->y) with reference `{ref_name}`"
-                        ),
+                        Method::Reference =>
+                            format!(", coherence min(r->u, r->y) with reference `{ref_name}`"),
                     }
                 ))
             })?;
@@ -327,7 +352,7 @@ impl Freq {
                 coherent: None,
             };
             if method == Method::Direct {
-                let pts = band_points(&agrid, &am.points, &am.composite.random_error);
+                let pts = measure::band_points(&agrid, &am.points, &am.composite.random_error);
                 let fb =
                     band::feedback_check(&pts, (a, b), p.coherence_min, p.num, p.den, p.delay_max);
                 if p.w_min.is_none()
@@ -339,7 +364,7 @@ impl Freq {
                 }
                 feedback = Some(fb);
             }
-            if !(band.lo < band.hi) {
+            if band.lo >= band.hi {
                 return Err(Error::data(format!(
                     "no usable fit band: the given end and the coherent range leave \
                      [{:.4}, {:.4}] rad/s; give both w_min and w_max, or neither",
@@ -383,7 +408,7 @@ impl Freq {
         measure::conditioning_warnings(grid_m, &grid, &mut warnings);
         if feedback.is_none() && method == Method::Direct {
             // A given band: look for the signature over it, on the reporting grid.
-            let pts = band_points(&grid, grid_m, &comp.random_error);
+            let pts = measure::band_points(&grid, grid_m, &comp.random_error);
             feedback = Some(band::feedback_check(
                 &pts,
                 (0, grid.len() - 1),
@@ -491,9 +516,12 @@ impl Freq {
             (p.delay_min, p.delay_max),
             p.coherence_weight,
         );
-        let best = self.minimise(&problem, &points, data, ctx)?;
+        let best = solve::minimise(p, &problem, &points, data, ctx)?;
         let (den, num, tau, scale) = problem.to_physical(&best.x);
-        let all_finite = den.iter().chain(num.iter().flatten()).all(|v| v.is_finite())
+        let all_finite = den
+            .iter()
+            .chain(num.iter().flatten())
+            .all(|v| v.is_finite())
             && tau.is_finite();
         if !all_finite {
             return Err(Error::data(format!(
@@ -559,7 +587,7 @@ impl Freq {
             }
         }
         if let Some(fb) = feedback.as_mut() {
-            let pts = band_points(&grid, grid_m, &comp.random_error);
+            let pts = measure::band_points(&grid, grid_m, &comp.random_error);
             let model = |w: f64| problem.response(&best.x, 0, w);
             (fb.rising_low, fb.rising_high) =
                 band::edge_slopes(&pts, (band.lo, band.hi), p.coherence_min, &model);
@@ -622,7 +650,7 @@ impl Freq {
 
         // Plot-ready responses on the grid.
         let responses: Vec<ResponseSeries> = (0..n_in)
-            .map(|r| series(&problem, &best.x, r, &grid, grid_m))
+            .map(|r| output::series(&problem, &best.x, r, &grid, grid_m))
             .collect();
         let dropped = grid_m.iter().filter(|c| !c.valid).count();
         if dropped > 0 {
@@ -708,203 +736,32 @@ impl Freq {
         }
         Ok(w)
     }
-
-    fn minimise(
-        &self,
-        problem: &Problem,
-        points: &[FitPoints],
-        data: &Dataset,
-        ctx: &FitContext,
-    ) -> Result<Best> {
-        let p = self.params.get();
-        let ts = data.sample_time;
-        let taus: Vec<f64> = if problem.fits_delay() {
-            (0..5)
-                .map(|i| p.delay_min + (p.delay_max - p.delay_min) * i as f64 / 4.0)
-                .collect()
-        } else {
-            vec![p.delay_min]
-        };
-        let mut seeds: Vec<Vec<f64>> = Vec::new();
-        for &tau in &taus {
-            let tn = tau * problem.w0;
-            if let Some(x) = seed::sk_seed(problem, points, tn, 5) {
-                seeds.push(x);
-            }
-            let nk = 1 + (tau / ts).floor() as usize;
-            let ranges: Vec<std::ops::Range<usize>> =
-                data.segments().iter().map(|s| s.rows()).collect();
-            let seed_den =
-                seed::arx_denominator_in(&data.inputs, &data.output, ts, p.den, nk, &ranges);
-            if let Some(den) = seed_den {
-                let a = seed::normalise_den(problem, &den);
-                if let Some(x) = seed::numerators_for(problem, points, &a, tn) {
-                    seeds.push(x);
-                }
-            }
-        }
-        if seeds.is_empty() {
-            // Always have a start: a first-order-like denominator and a unit numerator.
-            let a = vec![1.0; p.den];
-            let b: Vec<Vec<f64>> = (0..points.len()).map(|_| vec![1.0; p.num + 1]).collect();
-            seeds.push(problem.pack(&a, &b, taus[0] * problem.w0));
-        }
-        let mut best: Option<navfit::LmResult> = None;
-        let mut runs = 0;
-        let total = seeds.len() + p.starts;
-        let consider = |r: navfit::LmResult, best: &mut Option<navfit::LmResult>| {
-            if r.cost.is_finite()
-                && r.x.iter().all(|v| v.is_finite())
-                && best.as_ref().is_none_or(|b| r.cost < b.cost)
-            {
-                *best = Some(r);
-            }
-        };
-        for x0 in &seeds {
-            ctx.check()?;
-            let r = navfit::levenberg_marquardt(problem, x0, p.max_iter);
-            runs += 1;
-            ctx.progress(
-                0.5 + 0.5 * runs as f64 / total as f64,
-                "transfer-function fit",
-            );
-            consider(r, &mut best);
-        }
-        let mut rng = sysid_core::signal::Rng::new(ctx.seed ^ 0x5eed_f0e1);
-        for _ in 0..p.starts {
-            ctx.check()?;
-            let Some(b) = best.as_ref() else {
-                break;
-            };
-            let mut x0: Vec<f64> = b.x.iter().map(|v| v * (0.5 * rng.normal()).exp()).collect();
-            if problem.fits_delay() {
-                let last = x0.len() - 1;
-                x0[last] = problem.tau_lo + (problem.tau_hi - problem.tau_lo) * rng.uniform();
-            }
-            let r = navfit::levenberg_marquardt(problem, &x0, p.max_iter);
-            runs += 1;
-            ctx.progress(
-                0.5 + 0.5 * runs as f64 / total as f64,
-                "transfer-function fit",
-            );
-            consider(r, &mut best);
-        }
-        let b = best.ok_or_else(|| {
-            Error::data(
-                "the transfer-function fit failed from every start (non-finite cost); lower \
-                 the orders or check the data",
-            )
-        })?;
-        Ok(Best {
-            x: b.x,
-            converged: b.converged,
-            iterations: b.iterations,
-            starts: runs,
-        })
-    }
 }
 
-/// Refuses a reference that cannot identify the plant.
-fn check_reference(r: &[f64], n: usize, n_in: usize, name: &str) -> Result<()> {
-    if n_in > 1 {
-        return Err(Error::arg(
-            "--reference",
-            format!(
-                "one reference (`{name}`) cannot separate {n_in} inputs: its cross spectra give \
-                 one equation per frequency for {n_in} unknown responses; fit one input at a \
-                 time with --reference, or leave --reference out to condition the inputs on \
-                 each other (open loop)"
-            ),
-        ));
-    }
-    if r.len() != n {
-        return Err(Error::arg(
-            "--reference",
-            format!("the reference `{name}` has {} samples, the output {n}", r.len()),
-        ));
-    }
-    if let Some(k) = r.iter().position(|v| !v.is_finite()) {
-        return Err(Error::arg(
-            "--reference",
-            format!("the reference `{name}` is not finite at sample {k}"),
-        ));
-    }
-    let (lo, hi) = r
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(*v), hi.max(*v))
-        });
-    if hi - lo <= 1e-12 * lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE) {
-        return Err(Error::arg(
-            "--reference",
-            format!(
-                "the reference `{name}` is constant over the window: it does not excite the \
-                 loop; choose a window where it moves or another reference channel"
-            ),
-        ));
-    }
-    Ok(())
-}
+/// Signals whose RMS lies outside this range (or its inverse) are refused: products of four
+/// of their spectra would over- or underflow.
+pub const SCALE_LIMIT: f64 = 1e75;
 
-/// The first input's measured points for the band and feedback checks.
-fn band_points(w: &[f64], m: &[Measured], random_error: &[f64]) -> Vec<band::Point> {
-    w.iter()
-        .zip(m)
-        .zip(random_error)
-        .map(|((w, c), e)| band::Point {
-            w: *w,
-            h: c.h[0],
-            coherence: if c.valid { c.select[0] } else { 0.0 },
-            random_error: *e,
-            input_power: c.input_power,
-        })
-        .collect()
-}
-
-/// The measured and fitted response of input `r` on the reporting grid.
-fn series(problem: &Problem, x: &[f64], r: usize, grid: &[f64], m: &[Measured]) -> ResponseSeries {
-    let mut s = ResponseSeries::default();
-    let mut fit_ph = Vec::new();
-    let mut meas_ph = Vec::new();
-    for (w, c) in grid.iter().zip(m) {
-        let h = c.h[r];
-        let t = problem.response(x, r, *w);
-        let ok = c.valid && h.norm() > 0.0 && h.norm().is_finite();
-        let fit_ok = t.norm() > 0.0 && t.norm().is_finite();
-        if !(ok && (fit_ok || !problem.active[r])) {
-            continue;
-        }
-        s.w.push(*w);
-        s.mag_db.push(20.0 * h.norm().log10());
-        meas_ph.push(h.arg().to_degrees());
-        s.coherence.push(c.select[r]);
-        s.ordinary_coherence.push(c.ordinary[r]);
-        s.multiple_coherence.push(c.multiple);
-        s.input_coherence.push(c.input_coherence[r]);
-        if let Some((ru, ry)) = c.reference {
-            s.coherence_ru.push(ru);
-            s.coherence_ry.push(ry);
-        }
-        if fit_ok {
-            s.fit_mag_db.push(20.0 * t.norm().log10());
-            fit_ph.push(t.arg().to_degrees());
-        }
+/// Refuses a signal whose magnitude would make the spectra overflow or underflow.
+fn check_scale(name: &str, x: &[f64]) -> Result<()> {
+    let n = x.len().max(1) as f64;
+    let m = x.iter().sum::<f64>() / n;
+    // Scaled by the largest deviation so that the sum of squares cannot overflow.
+    let big = x.iter().fold(0.0f64, |a, v| a.max((v - m).abs()));
+    let rms = if big > 0.0 && big.is_finite() {
+        big * (x.iter().map(|v| ((v - m) / big).powi(2)).sum::<f64>() / n).sqrt()
+    } else {
+        big
+    };
+    if rms.is_finite() && (rms == 0.0 || (1.0 / SCALE_LIMIT..=SCALE_LIMIT).contains(&rms)) {
+        return Ok(());
     }
-    s.phase_deg = unwrap_deg(&meas_ph);
-    let mut f = unwrap_deg(&fit_ph);
-    if let (Some(m0), Some(f0)) = (s.phase_deg.first(), f.first()) {
-        let shift = 360.0 * ((m0 - f0) / 360.0).round();
-        f.iter_mut().for_each(|v| *v += shift);
-    }
-    s.fit_phase_deg = f;
-    s
-}
-
-struct Best {
-    x: Vec<f64>,
-    converged: bool,
-    iterations: usize,
-    starts: usize,
+    Err(Error::data(format!(
+        "`{name}` varies by {rms:e} (RMS about its mean), outside {:e}..{SCALE_LIMIT:e}, where \
+         its spectra over- or underflow; rescale it in the channel expression (e.g. \
+         `1e-3*{name}`)",
+        1.0 / SCALE_LIMIT
+    )))
 }
 
 /// The `freq` estimator on raw parameters (the object-safe plugin).

@@ -191,3 +191,22 @@ pub fn conditioning_warnings(points: &[Measured], grid: &[f64], warnings: &mut V
         ));
     }
 }
+
+/// The first input's measured points for the band and feedback checks.
+pub(crate) fn band_points(
+    w: &[f64],
+    m: &[Measured],
+    random_error: &[f64],
+) -> Vec<crate::band::Point> {
+    w.iter()
+        .zip(m)
+        .zip(random_error)
+        .map(|((w, c), e)| crate::band::Point {
+            w: *w,
+            h: c.h[0],
+            coherence: if c.valid { c.select[0] } else { 0.0 },
+            random_error: *e,
+            input_power: c.input_power,
+        })
+        .collect()
+}

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 use serde_json::json;
 use sysid_core::{Diagnostics, FittedModel, Model};
 
-use crate::estimator::{FittedFreq, ID, VERSION, input_tag};
+use crate::estimator::{FittedFreq, ID, ResponseSeries, VERSION, input_tag};
+use crate::measure::Measured;
+use crate::navfit::Problem;
 
 fn finite(v: &[f64]) -> Vec<f64> {
     v.iter()
@@ -105,4 +107,63 @@ impl FittedFreq {
             series,
         }
     }
+}
+
+/// The measured and fitted response of input `r` on the reporting grid.
+pub(crate) fn series(
+    problem: &Problem,
+    x: &[f64],
+    r: usize,
+    grid: &[f64],
+    m: &[Measured],
+) -> ResponseSeries {
+    let mut s = ResponseSeries::default();
+    let mut fit_ph = Vec::new();
+    let mut meas_ph = Vec::new();
+    for (w, c) in grid.iter().zip(m) {
+        let h = c.h[r];
+        let t = problem.response(x, r, *w);
+        let ok = c.valid && h.norm() > 0.0 && h.norm().is_finite();
+        let fit_ok = t.norm() > 0.0 && t.norm().is_finite();
+        if !(ok && (fit_ok || !problem.active[r])) {
+            continue;
+        }
+        s.w.push(*w);
+        s.mag_db.push(20.0 * h.norm().log10());
+        meas_ph.push(h.arg().to_degrees());
+        s.coherence.push(c.select[r]);
+        s.ordinary_coherence.push(c.ordinary[r]);
+        s.multiple_coherence.push(c.multiple);
+        s.input_coherence.push(c.input_coherence[r]);
+        if let Some((ru, ry)) = c.reference {
+            s.coherence_ru.push(ru);
+            s.coherence_ry.push(ry);
+        }
+        if fit_ok {
+            s.fit_mag_db.push(20.0 * t.norm().log10());
+            fit_ph.push(t.arg().to_degrees());
+        }
+    }
+    s.phase_deg = unwrap_deg(&meas_ph);
+    let mut f = unwrap_deg(&fit_ph);
+    if let (Some(m0), Some(f0)) = (s.phase_deg.first(), f.first()) {
+        let shift = 360.0 * ((m0 - f0) / 360.0).round();
+        f.iter_mut().for_each(|v| *v += shift);
+    }
+    s.fit_phase_deg = f;
+    s
+}
+
+fn unwrap_deg(p: &[f64]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(p.len());
+    let mut offset = 0.0;
+    for (i, v) in p.iter().enumerate() {
+        if i > 0 {
+            let prev = p[i - 1];
+            let d = v - prev;
+            offset -= 360.0 * (d / 360.0).round();
+        }
+        out.push(v + offset);
+    }
+    out
 }

@@ -17,9 +17,10 @@ pub struct FreqParams {
     pub delay_min: f64,
     /// Upper delay bound (s).
     pub delay_max: f64,
-    /// Low end of the fit range (rad/s); `None`: `8 pi / T`.
+    /// Low end of the fit band (rad/s); `None`: from coherence ([`crate::band`]).
     pub w_min: Option<f64>,
-    /// High end of the fit range (rad/s); `None`: half the Nyquist frequency.
+    /// High end of the fit band (rad/s); `None`: from coherence, searched up to half the
+    /// Nyquist frequency.
     pub w_max: Option<f64>,
     /// Coherence threshold of the fit points.
     pub coherence_min: f64,
@@ -256,19 +257,19 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "w_min",
             None,
             float(0.0, f64::MAX),
-            "low end of the fit range (rad/s); default 8 pi / record length",
+            "low end of the fit band (rad/s); default: the coherent band's",
         ),
         ParamSpec::new(
             "w_max",
             None,
             float(0.0, f64::MAX),
-            "high end of the fit range (rad/s), at most Nyquist; default half of Nyquist",
+            "high end of the fit band (rad/s), at most Nyquist; default: the coherent band's (searched up to half of Nyquist)",
         ),
         ParamSpec::new(
             "coherence_min",
             Some("0.6"),
             float(0.0, 0.999_999),
-            "fit points need at least this (partial) coherence",
+            "band and fit points need at least this coherence (partial; with a reference r->u and r->y)",
         ),
         ParamSpec::new(
             "windows",

@@ -51,6 +51,7 @@
 //!   those frequencies are outside the band.
 
 use realfft::num_complex::Complex64;
+use sysid_core::{Error, Result};
 
 use crate::spectra::coherence_of;
 
@@ -90,7 +91,11 @@ pub fn effective_coherence(ry: f64, ru: f64) -> f64 {
         return 0.0;
     }
     let v = 1.0 / (1.0 / ry + 1.0 / ru - 1.0);
-    if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 }
+    if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// The response from a `[u, y, r]` spectral block.
@@ -127,6 +132,51 @@ pub fn weighting_coherence(block: &[Complex64]) -> f64 {
     respond(block).coherence_eff
 }
 
+/// Refuses a reference that cannot identify the plant.
+pub(crate) fn check_reference(r: &[f64], n: usize, n_in: usize, name: &str) -> Result<()> {
+    if n_in > 1 {
+        return Err(Error::arg(
+            "--reference",
+            format!(
+                "one reference (`{name}`) cannot separate {n_in} inputs: its cross spectra give \
+                 one equation per frequency for {n_in} unknown responses; fit one input at a \
+                 time with --reference, or leave --reference out to condition the inputs on \
+                 each other (open loop)"
+            ),
+        ));
+    }
+    if r.len() != n {
+        return Err(Error::arg(
+            "--reference",
+            format!(
+                "the reference `{name}` has {} samples, the output {n}",
+                r.len()
+            ),
+        ));
+    }
+    if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+        return Err(Error::arg(
+            "--reference",
+            format!("the reference `{name}` is not finite at sample {k}"),
+        ));
+    }
+    let (lo, hi) = r
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(*v), hi.max(*v))
+        });
+    if hi - lo <= 1e-12 * lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE) {
+        return Err(Error::arg(
+            "--reference",
+            format!(
+                "the reference `{name}` is constant over the window: it does not excite the \
+                 loop; choose a window where it moves or another reference channel"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -146,9 +196,7 @@ mod tests {
         let srr = 2.0;
         // Block of [u, y, r] with X = T r: S_ab = conj(T_a) T_b S_rr.
         let t = [tu, ty, c(1.0, 0.0)];
-        let block: Vec<Complex64> = (0..9)
-            .map(|k| t[k / 3].conj() * t[k % 3] * srr)
-            .collect();
+        let block: Vec<Complex64> = (0..9).map(|k| t[k / 3].conj() * t[k % 3] * srr).collect();
         let r = respond(&block);
         assert!(r.valid);
         assert!((r.g - g).norm() < 1e-12, "{:?}", r.g);
@@ -167,8 +215,17 @@ mod tests {
 
     #[test]
     fn a_reference_without_power_gives_an_invalid_point_not_a_nan() {
-        let block = vec![c(1.0, 0.0), c(0.1, 0.0), c(0.0, 0.0), c(0.1, 0.0), c(1.0, 0.0),
-            c(0.0, 0.0), c(0.0, 0.0), c(0.0, 0.0), c(0.0, 0.0)];
+        let block = vec![
+            c(1.0, 0.0),
+            c(0.1, 0.0),
+            c(0.0, 0.0),
+            c(0.1, 0.0),
+            c(1.0, 0.0),
+            c(0.0, 0.0),
+            c(0.0, 0.0),
+            c(0.0, 0.0),
+            c(0.0, 0.0),
+        ];
         let r = respond(&block);
         assert!(!r.valid);
         assert_eq!(r.g, c(0.0, 0.0));
