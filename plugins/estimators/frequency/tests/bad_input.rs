@@ -2,6 +2,8 @@
 //! NaN in the output.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use sysid_core::signal::Rng;
 use sysid_core::{Dataset, Estimator, FitContext, RawParams};
 use sysid_frequency::FreqEstimator;
@@ -165,25 +167,77 @@ fn a_band_limited_input_gives_a_finite_report_with_stated_warnings() {
     assert!(w.contains("fall below coherence_min"), "{w}");
 }
 
-/// Every number in `v` is finite; `null` only where an optional field is absent by design.
+/// Every number in `v` is finite; `null` only where an optional field is absent by design
+/// (no condition number; no standard error where the information matrix is singular).
 fn assert_all_finite(v: &serde_json::Value, path: &str) {
-    match v {
-        serde_json::Value::Null => {
-            assert!(path.ends_with("condition_number"), "null at {path}");
-        }
-        serde_json::Value::Number(n) => {
-            assert!(n.as_f64().is_some_and(f64::is_finite), "{path}: {n}");
-        }
-        serde_json::Value::Array(a) => {
-            for (i, x) in a.iter().enumerate() {
-                assert_all_finite(x, &format!("{path}[{i}]"));
+    common::assert_all_finite(v, path, &|p| {
+        p.ends_with("condition_number") || p.ends_with(".std")
+    });
+}
+
+#[test]
+fn an_output_unrelated_to_the_input_with_the_default_band_is_refused_not_fitted() {
+    let mut rng = Rng::new(5);
+    let n = 6000;
+    let u = rng.white(n, 1.0);
+    let y = rng.white(n, 1.0);
+    let data = Dataset::new(TS, vec![u], y, vec!["u".into()], "y".into()).unwrap();
+    let msg = fit_err(&data, &RawParams::new()).to_string();
+    assert!(msg.contains("no usable fit band"), "{msg}");
+    assert!(msg.contains("give w_min and w_max"), "{msg}");
+}
+
+#[test]
+fn one_given_end_of_the_band_is_kept_and_the_other_comes_from_coherence() {
+    let data = record(6000);
+    let fitted = FreqEstimator
+        .fit(
+            &data,
+            &RawParams::new().with("w_min", 3.0),
+            &FitContext::default(),
+        )
+        .unwrap();
+    let m = &fitted.diagnostics.extra["metrics"];
+    assert_eq!(m["band_source"], "mixed");
+    assert_eq!(m["fit_band_min"].as_f64(), Some(3.0));
+    let hi = m["fit_band_max"].as_f64().unwrap();
+    assert!(
+        hi > 6.0 && hi <= std::f64::consts::PI / (2.0 * TS) + 1e-9,
+        "{hi}"
+    );
+}
+
+#[test]
+fn extreme_magnitudes_give_finite_numbers_or_a_clear_error_never_a_panic() {
+    let base = record(4000);
+    // (input scale, output scale, fits): within 1e-75..1e75 the fit is finite; beyond it the
+    // spectra would overflow and the signal is refused with the fix.
+    let cases = [
+        (1e70, 1e-70, true),
+        (1e-70, 1e70, true),
+        (1e300, 1.0, false),
+        (1.0, 1e-300, false),
+        (1e80, 1e80, false),
+    ];
+    for (su, sy, fits) in cases {
+        let u: Vec<f64> = base.inputs[0].iter().map(|v| v * su).collect();
+        let y: Vec<f64> = base.output.iter().map(|v| v * sy).collect();
+        let data = Dataset::new(TS, vec![u], y, vec!["u".into()], "y".into()).unwrap();
+        for raw in [
+            RawParams::new(),
+            RawParams::new()
+                .with("w_min", 1)
+                .with("w_max", 60)
+                .with("den", 2),
+        ] {
+            let r = FreqEstimator.fit(&data, &raw, &FitContext::default());
+            if fits {
+                let fitted = r.unwrap();
+                assert_all_finite(&serde_json::to_value(&fitted).unwrap(), "");
+            } else {
+                let msg = r.unwrap_err().to_string();
+                assert!(msg.contains("rescale it"), "{su:e} {sy:e}: {msg}");
             }
         }
-        serde_json::Value::Object(o) => {
-            for (k, x) in o {
-                assert_all_finite(x, &format!("{path}.{k}"));
-            }
-        }
-        _ => {}
     }
 }

@@ -7,7 +7,7 @@ mod common;
 
 use sysid_core::signal::Rng;
 use sysid_core::{Dataset, Estimator, FitContext, FitReport, Model, RawParams};
-use sysid_frequency::{Freq, FreqEstimator, FreqParams};
+use sysid_frequency::{FittedFreq, Freq, FreqEstimator, FreqParams};
 
 const TS: f64 = 0.025;
 const WN: f64 = 12.0;
@@ -52,20 +52,23 @@ fn params() -> FreqParams {
     }
 }
 
+/// Natural frequency, damping and delay of a fit with a complex pair.
+fn figures(fit: &FittedFreq) -> (f64, f64, f64) {
+    let pole = fit
+        .poles
+        .iter()
+        .find(|p| p.im > 0.0)
+        .expect("a complex pair");
+    (pole.wn.unwrap(), pole.zeta.unwrap(), fit.tf.delay)
+}
+
 #[test]
 fn chirp_fit_recovers_natural_frequency_damping_and_delay() {
     let data = chirp_record(1);
     let fit = Freq::new(params().check().unwrap())
         .fit(&data, &FitContext::default())
         .unwrap();
-    let pole = fit
-        .poles
-        .iter()
-        .find(|p| p.im > 0.0)
-        .expect("a complex pair");
-    let wn = pole.wn.unwrap();
-    let zeta = pole.zeta.unwrap();
-    let tau = fit.tf.delay;
+    let (wn, zeta, tau) = figures(&fit);
     eprintln!(
         "wn = {wn:.4} zeta = {zeta:.4} tau = {tau:.5} J = {:.3} ({:?}) coherence_mean = {:.3} \
          tf = {:?} warnings = {:?}",
@@ -154,4 +157,35 @@ fn the_report_carries_navfit_metrics_and_validation_j_rms_and_theil() {
             .iter()
             .all(|p| p.wn.is_some() && p.zeta.is_some())
     );
+}
+
+#[test]
+fn a_sweep_with_the_default_band_is_fitted_over_its_coherent_range_without_a_feedback_finding() {
+    let data = chirp_record(1);
+    let params = FreqParams {
+        w_min: None,
+        w_max: None,
+        ..params()
+    };
+    let fit = Freq::new(params.check().unwrap())
+        .fit(&data, &FitContext::default())
+        .unwrap();
+    let (wn, zeta, tau) = figures(&fit);
+    eprintln!(
+        "band [{:.3}, {:.3}] ({:?}) wn = {wn:.4} zeta = {zeta:.4} tau = {tau:.5} J = {:.2} \
+         findings {:?}",
+        fit.band.lo, fit.band.hi, fit.band.source, fit.cost, fit.findings
+    );
+    assert_eq!(fit.band.source.as_str(), "coherence");
+    assert!(fit.band.coherent.is_none(), "{:?}", fit.band);
+    // The sweep covers 0.6-126 rad/s; the band must hold the resonance with room either side.
+    assert!(
+        fit.band.lo < WN / 4.0 && fit.band.hi > 3.0 * WN,
+        "{:?}",
+        fit.band
+    );
+    assert!((wn - WN).abs() / WN < 0.02, "wn = {wn}");
+    assert!((zeta - ZETA).abs() / ZETA < 0.03, "zeta = {zeta}");
+    assert!((tau - DELAY).abs() < 0.005, "tau = {tau}");
+    assert!(fit.findings.is_empty(), "{:?}", fit.findings);
 }

@@ -62,3 +62,25 @@ pub fn std(x: &[f64]) -> f64 {
     let m = x.iter().sum::<f64>() / x.len() as f64;
     (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
 }
+
+/// Every number in `v` is finite; `null` only at paths `null_ok` accepts (optional fields
+/// absent by design).
+pub fn assert_all_finite(v: &serde_json::Value, path: &str, null_ok: &dyn Fn(&str) -> bool) {
+    match v {
+        serde_json::Value::Null => assert!(null_ok(path), "null at {path}"),
+        serde_json::Value::Number(n) => {
+            assert!(n.as_f64().is_some_and(f64::is_finite), "{path}: {n}");
+        }
+        serde_json::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                assert_all_finite(x, &format!("{path}[{i}]"), null_ok);
+            }
+        }
+        serde_json::Value::Object(o) => {
+            for (k, x) in o {
+                assert_all_finite(x, &format!("{path}.{k}"), null_ok);
+            }
+        }
+        _ => {}
+    }
+}
