@@ -794,4 +794,9 @@ impl Estimator for FreqEstimator {
         let checked = FreqParams::from_raw(params)?.check()?;
         Ok(Freq::new(checked).fit(data, ctx)?.into_fitted_model())
     }
+
+    /// With a reference the plant is `S_ry / S_ru` (see [`crate::reference`]).
+    fn uses_reference(&self) -> bool {
+        true
+    }
 }
