@@ -32,7 +32,7 @@ enum Command {
     /// List a log's channels with counts, rates, units and the log's metadata.
     Channels(ChannelsArgs),
     /// Fit a model to a log locally (no server).
-    Fit(FitArgs),
+    Fit(Box<FitArgs>),
     /// Write any supported log as MCAP (one channel per topic, JSON or protobuf with schemas).
     Convert(ConvertArgs),
     /// List the estimators and their parameters.

@@ -322,7 +322,7 @@ fn stable_gains(report: &FitReport, poles: &[Pole]) -> Vec<Option<Gain>> {
         if discrete {
             p.abs() > 1.0 + 1e-9
         } else {
-            p.re > 1e-9 * p.abs().max(1.0)
+            p.re > 1e-6 * p.abs().max(1.0)
         }
     });
     if unstable {
@@ -505,7 +505,7 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
             if discrete {
                 p.abs() > 1.0 + 1e-9
             } else {
-                p.re > 1e-9 * p.abs().max(1.0)
+                p.re > 1e-6 * p.abs().max(1.0)
             }
         })
         .collect();

@@ -50,6 +50,7 @@
 //! | `coherence_weight` | `book` | `book`: `exp(-gamma^2)`; `compat`: `exp(-gamma^4)` | book\|compat |
 //! | `starts` | 8 | random restarts around the best seed | 0..=100 |
 //! | `max_iter` | 200 | Levenberg-Marquardt iterations per start | 1..=10000 |
+//! | `stable` | true | keep the denominator stable (an unstable start reflected, steps out of the stable region refused); `false` fits freely | true\|false |
 //!
 //! Automatic windows: with `w_min` given, [`crate::composite::auto_windows`] (CIFER: the
 //! longest at most half the record); without, [`crate::band::analysis_windows`] (the longest
@@ -88,7 +89,7 @@ pub const ID: &str = "freq";
 /// Estimator version: bump when the same input can give a different model. 2: the band
 /// defaults to the coherent range (was `[8 pi / T, pi / (2 Ts)]`), windows of the default
 /// band keep at least 8 averages, the reference-ratio estimate in closed loop.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 /// Highest numerator or denominator order.
 pub const MAX_ORDER: usize = 8;
 
@@ -515,7 +516,8 @@ impl Freq {
             p.num,
             (p.delay_min, p.delay_max),
             p.coherence_weight,
-        );
+        )
+        .with_stability(p.stable);
         let best = solve::minimise(p, &problem, &points, data, ctx)?;
         let (den, num, tau, scale) = problem.to_physical(&best.x);
         let all_finite = den

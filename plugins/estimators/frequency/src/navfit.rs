@@ -86,6 +86,9 @@ pub struct Problem {
     pub tau_lo: f64,
     /// Upper delay bound in normalised units.
     pub tau_hi: f64,
+    /// Keep the denominator stable (every root in the closed left half plane): steps that
+    /// leave it are refused, unstable starts are reflected into it.
+    pub stable: bool,
     resp: Vec<Prepared>,
 }
 
@@ -166,8 +169,56 @@ impl Problem {
             active,
             tau_lo: tau.0 * w0,
             tau_hi: tau.1 * w0,
+            stable: false,
             resp,
         }
+    }
+
+    /// The same problem with the denominator kept stable (see [`Problem::stable`]).
+    pub fn with_stability(mut self, stable: bool) -> Self {
+        self.stable = stable;
+        self
+    }
+
+    /// The roots of the (normalised) denominator of `x`.
+    fn den_roots(&self, x: &[f64]) -> Vec<(f64, f64)> {
+        let (a, _) = self.split(x);
+        // Ascending and monic: descending is 1, a[n-1], ..., a[0].
+        let mut desc = vec![1.0];
+        desc.extend(a.iter().rev());
+        sysid_core::poles::roots(&desc)
+    }
+
+    /// Whether `x` satisfies the stability constraint (always, without it). A root on the
+    /// imaginary axis (an integrator) is allowed.
+    pub fn admissible(&self, x: &[f64]) -> bool {
+        !self.stable || self.den_roots(x).iter().all(|(re, _)| *re <= 0.0)
+    }
+
+    /// `x` with every denominator root in the right half plane reflected into the left one
+    /// (the numerators and delay kept): a stable start from an unstable seed.
+    pub fn reflect(&self, x: &[f64]) -> Vec<f64> {
+        if self.admissible(x) {
+            return x.to_vec();
+        }
+        let roots = self.den_roots(x);
+        // Expand prod (s - r) with every root's real part made non-positive.
+        let mut desc: Vec<Complex64> = vec![Complex64::new(1.0, 0.0)];
+        for (re, im) in roots {
+            let r = Complex64::new(-re.abs(), im);
+            let mut next = vec![Complex64::new(0.0, 0.0); desc.len() + 1];
+            for (i, c) in desc.iter().enumerate() {
+                next[i] += c;
+                next[i + 1] -= c * r;
+            }
+            desc = next;
+        }
+        let mut out = x.to_vec();
+        // Descending [1, c1, .., cn] to the ascending a[0..n] of `x`.
+        for i in 0..self.den {
+            out[i] = desc[self.den - i].re;
+        }
+        out
     }
 
     /// Whether the delay is a free parameter.
@@ -369,11 +420,13 @@ impl Problem {
 }
 
 /// Levenberg-Marquardt with Marquardt's diagonal scaling, the delay kept in its bounds by
-/// projection (and fixed for a step that would push it out of a bound it sits on).
+/// projection (and fixed for a step that would push it out of a bound it sits on), and with
+/// [`Problem::stable`] the denominator kept stable (an unstable start reflected, a step that
+/// would leave the stable region refused like one that raises the cost).
 pub fn levenberg_marquardt(problem: &Problem, x0: &[f64], max_iter: usize) -> LmResult {
     let np = problem.n_params();
     let nr = problem.n_residuals();
-    let mut x = x0.to_vec();
+    let mut x = problem.reflect(x0);
     if problem.fits_delay() {
         let t = x[np - 1].clamp(problem.tau_lo, problem.tau_hi);
         x[np - 1] = t;
@@ -415,7 +468,7 @@ pub fn levenberg_marquardt(problem: &Problem, x0: &[f64], max_iter: usize) -> Lm
             if problem.fits_delay() {
                 trial[np - 1] = trial[np - 1].clamp(problem.tau_lo, problem.tau_hi);
             }
-            let ok = problem.residuals(&trial, &mut res_new);
+            let ok = problem.admissible(&trial) && problem.residuals(&trial, &mut res_new);
             let new_cost: f64 = if ok {
                 res_new.iter().map(|v| v * v).sum()
             } else {
@@ -587,6 +640,39 @@ mod tests {
             "{den:?}"
         );
         assert!((num[0][0] - 100.0).abs() < 1e-5 && (tau - 0.06).abs() < 1e-8);
+    }
+
+    #[test]
+    fn with_stability_enforced_a_pole_below_the_band_cannot_cross_into_the_right_half_plane() {
+        // 2 / (s - 0.5), measured over 5-50 rad/s only: the free fit finds the unstable pole,
+        // the constrained one stops on the imaginary axis and keeps the in-band gain.
+        let w: Vec<f64> = (0..20).map(|k| 5.0 * 10f64.powf(k as f64 / 19.0)).collect();
+        let pts = FitPoints {
+            h: w.iter()
+                .map(|w| Complex64::new(2.0, 0.0) / Complex64::new(-0.5, *w))
+                .collect(),
+            coherence: vec![0.95; w.len()],
+            w,
+        };
+        let free = Problem::new(
+            std::slice::from_ref(&pts),
+            1,
+            0,
+            (0.0, 0.0),
+            CoherenceWeight::Book,
+        );
+        let w0 = free.w0;
+        let x0 = free.pack(&[1.0 / w0], &[vec![1.0 / w0]], 0.0);
+        let r = levenberg_marquardt(&free, &x0, 500);
+        let (den, _, _, _) = free.to_physical(&r.x);
+        assert!((den[1] + 0.5).abs() < 1e-6, "{den:?}");
+        let stable = free.with_stability(true);
+        assert!(!stable.admissible(&r.x));
+        let r = levenberg_marquardt(&stable, &r.x, 500);
+        assert!(stable.admissible(&r.x));
+        let (den, num, _, _) = stable.to_physical(&r.x);
+        assert!(den[1] >= 0.0 && den[1] < 0.5, "{den:?}");
+        assert!((num[0][0] - 2.0).abs() < 0.1, "{num:?}");
     }
 
     #[test]

@@ -38,6 +38,8 @@ pub struct FreqParams {
     pub coherence_weight: CoherenceWeight,
     /// Random restarts.
     pub starts: usize,
+    /// Keep the fitted denominator stable.
+    pub stable: bool,
     /// Iterations per start.
     pub max_iter: usize,
 }
@@ -59,6 +61,7 @@ impl Default for FreqParams {
             grid_points: 200,
             coherence_weight: CoherenceWeight::Book,
             starts: 8,
+            stable: true,
             max_iter: 200,
         }
     }
@@ -229,6 +232,7 @@ impl FreqParams {
             grid_points: raw.usize("grid_points", 2000)?.unwrap_or(d.grid_points),
             coherence_weight: weight,
             starts: raw.usize("starts", 100)?.unwrap_or(d.starts),
+            stable: raw.bool("stable")?.unwrap_or(d.stable),
             max_iter: raw.usize("max_iter", 10_000)?.unwrap_or(d.max_iter),
         })
     }
@@ -314,6 +318,14 @@ pub fn param_specs() -> Vec<ParamSpec> {
             Some("8"),
             int(0, 100),
             "random restarts of the optimiser",
+        ),
+        ParamSpec::new(
+            "stable",
+            Some("true"),
+            ParamKind::Bool,
+            "keep the denominator stable (roots in the closed left half plane): a drone's \
+             open-loop rate and attitude dynamics are stable or integrating, and a pole far \
+             below the fit band is otherwise free to cross",
         ),
         ParamSpec::new(
             "max_iter",
