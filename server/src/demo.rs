@@ -21,6 +21,10 @@ struct DemoJob {
     output: &'static str,
     /// Start and end (s); `None` end = the log's end.
     window: (f64, Option<f64>),
+    /// Validation window (s), never overlapping the estimation window.
+    validation: Option<(f64, f64)>,
+    /// The closed loop's reference, for estimators that identify in closed loop.
+    reference: Option<&'static str>,
     params: &'static [(&'static str, &'static str)],
 }
 
@@ -34,6 +38,19 @@ struct DemoLog {
 
 const ROLL_MIX: &str = "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4";
 const THRUST_SUM: &str = "RCOU/Ch1 + RCOU/Ch2 + RCOU/Ch3 + RCOU/Ch4";
+
+// What the logs support (tests/fixtures/README.md and the quality checks): log171 is airborne
+// from about 84 s, LOITER (closed-loop position and altitude hold, little roll excitation)
+// until 217.2 s, then ACRO with pilot stick inputs at 1-4 Hz, the only stretch that excites
+// the roll plant, until the flip at 238.4 s; it crashes and lies inverted after 241 s. The
+// roll jobs therefore fit the ACRO stretch (estimation 217-233 s, validation 233-238.3 s):
+// the plant from the motor mix in the frequency domain over the coherent band, the same with
+// the rate target as the loop's reference, and the closed loop from the rate target. The
+// altitude jobs fit airborne flight only. The PX4 sample never takes off: its verdict says so.
+const ACRO: (f64, Option<f64>) = (217.0, Some(233.0));
+const ACRO_VALIDATION: Option<(f64, f64)> = Some((233.0, 238.3));
+const AIRBORNE: (f64, Option<f64>) = (90.0, Some(200.0));
+const AIRBORNE_VALIDATION: Option<(f64, f64)> = Some((200.0, 238.3));
 
 const LOGS: &[DemoLog] = &[
     DemoLog {
@@ -49,34 +66,62 @@ const LOGS: &[DemoLog] = &[
         jobs: &[
             DemoJob {
                 name: "roll",
-                estimator: "arx",
-                inputs: &[ROLL_MIX],
-                output: "IMU/GyrX",
-                window: (177.0, Some(254.0)),
-                params: &[("na", "2"), ("nb", "3"), ("nk", "1")],
-            },
-            DemoJob {
-                name: "roll_armax",
-                estimator: "armax",
-                inputs: &[ROLL_MIX],
-                output: "IMU/GyrX",
-                window: (177.0, Some(254.0)),
-                params: &[("na", "2"), ("nb", "3"), ("nc", "1"), ("nk", "1")],
-            },
-            DemoJob {
-                name: "roll_freq",
                 estimator: "freq",
                 inputs: &[ROLL_MIX],
                 output: "IMU/GyrX",
-                window: (177.0, Some(254.0)),
-                params: &[],
+                window: ACRO,
+                validation: ACRO_VALIDATION,
+                reference: None,
+                params: &[("num", "0"), ("den", "1")],
+            },
+            DemoJob {
+                name: "roll_ref",
+                estimator: "freq",
+                inputs: &[ROLL_MIX],
+                output: "IMU/GyrX",
+                window: ACRO,
+                validation: ACRO_VALIDATION,
+                reference: Some("RATE/RDes"),
+                params: &[("num", "0"), ("den", "1")],
+            },
+            DemoJob {
+                name: "roll_rate_lse",
+                estimator: "lse",
+                inputs: &[ROLL_MIX],
+                output: "IMU/GyrX",
+                window: ACRO,
+                validation: ACRO_VALIDATION,
+                reference: Some("RATE/RDes"),
+                params: &[("model", "rate")],
+            },
+            DemoJob {
+                name: "roll_loop",
+                estimator: "arx",
+                inputs: &["RATE/RDes"],
+                output: "IMU/GyrX",
+                window: (217.0, Some(231.5)),
+                validation: Some((231.5, 238.3)),
+                reference: None,
+                params: &[("orders", "auto")],
+            },
+            DemoJob {
+                name: "roll_loop_armax",
+                estimator: "armax",
+                inputs: &["RATE/RDes"],
+                output: "IMU/GyrX",
+                window: (217.0, Some(231.5)),
+                validation: Some((231.5, 238.3)),
+                reference: None,
+                params: &[("na", "2"), ("nb", "2"), ("nc", "1"), ("nk", "1")],
             },
             DemoJob {
                 name: "altitude",
                 estimator: "lse",
                 inputs: &[THRUST_SUM],
                 output: "BARO/Alt",
-                window: (80.0, Some(215.0)),
+                window: AIRBORNE,
+                validation: AIRBORNE_VALIDATION,
+                reference: None,
                 params: &[],
             },
             DemoJob {
@@ -84,7 +129,9 @@ const LOGS: &[DemoLog] = &[
                 estimator: "cia",
                 inputs: &[THRUST_SUM],
                 output: "BARO/Alt",
-                window: (80.0, Some(215.0)),
+                window: AIRBORNE,
+                validation: AIRBORNE_VALIDATION,
+                reference: None,
                 params: &[],
             },
         ],
@@ -104,7 +151,9 @@ const LOGS: &[DemoLog] = &[
             estimator: "arx",
             inputs: &["actuator_controls_0/control[0]"],
             output: "vehicle_angular_velocity/xyz[0]",
-            window: (20.6, None),
+            window: (20.6, Some(24.6)),
+            validation: Some((24.6, 26.8)),
+            reference: None,
             params: &[("na", "2"), ("nb", "3"), ("nk", "1")],
         }],
     },
@@ -136,10 +185,14 @@ pub struct DemoRow {
     pub state: String,
     /// Model version when the job succeeded.
     pub version: Option<u32>,
-    /// Estimation fit percent of the one-step prediction.
-    pub fit_percent: Option<f64>,
     /// Estimation fit percent of the pure simulation (where the report has it).
     pub fit_percent_sim: Option<f64>,
+    /// Validation fit percent of the pure simulation (where the report has it).
+    pub validation_fit_percent_sim: Option<f64>,
+    /// The quality verdict (`good`, `usable`, `poor`, `useless`).
+    pub verdict: Option<String>,
+    /// The codes of the reasons behind the verdict.
+    pub reasons: Vec<String>,
     /// The job's error, if it failed.
     pub error: String,
 }
@@ -171,6 +224,11 @@ pub async fn load(app: &App) -> ApiResult<(String, Vec<DemoRow>)> {
                     start: Some(job.window.0),
                     end: job.window.1,
                 }),
+                validation: job.validation.map(|(start, end)| pb::Window {
+                    start: Some(start),
+                    end: Some(end),
+                }),
+                reference: job.reference.map(str::to_string),
                 vehicle: log.vehicle.into(),
                 name: job.name.into(),
                 seed: 1,
@@ -189,8 +247,10 @@ pub async fn load(app: &App) -> ApiResult<(String, Vec<DemoRow>)> {
             estimator: job.estimator.into(),
             state: state_name(done.state).into(),
             version: None,
-            fit_percent: None,
             fit_percent_sim: None,
+            validation_fit_percent_sim: None,
+            verdict: None,
+            reasons: Vec::new(),
             error: done.error.clone(),
         };
         if !done.model_id.is_empty() {
@@ -203,7 +263,7 @@ pub async fn load(app: &App) -> ApiResult<(String, Vec<DemoRow>)> {
                 )
                 .await?;
             row.version = Some(model.version);
-            (row.fit_percent, row.fit_percent_sim) = fit_percent(&model.report_json);
+            judge(&mut row, &model.report_json);
         }
         rows.push(row);
     }
@@ -298,34 +358,55 @@ fn state_name(state: i32) -> &'static str {
     }
 }
 
-/// Prediction and simulation fit percent of the estimation window.
-fn fit_percent(report_json: &str) -> (Option<f64>, Option<f64>) {
+/// The simulation fits of both windows and the quality verdict of a report.
+fn judge(row: &mut DemoRow, report_json: &str) {
     let Ok(v) = serde_json::from_str::<serde_json::Value>(report_json) else {
-        return (None, None);
+        return;
     };
-    let est = &v["metrics"]["estimation"];
-    (est["fit_percent"].as_f64(), est["fit_percent_sim"].as_f64())
+    row.fit_percent_sim = v["metrics"]["estimation"]["fit_percent_sim"].as_f64();
+    row.validation_fit_percent_sim = v["metrics"]["validation"]["fit_percent_sim"].as_f64();
+    row.verdict = v["quality"]["verdict"].as_str().map(str::to_string);
+    row.reasons = v["quality"]["reasons"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|r| r["code"].as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
 }
 
-/// The summary table the demo prints.
+/// The summary table the demo prints: the validation simulation fit first, the verdict and
+/// its reasons beside it.
 pub fn table(rows: &[DemoRow]) -> String {
     let mut out = format!(
-        "{:<12} {:<14} {:<10} {:<10} {:>7} {:>11} {:>10}\n",
-        "vehicle", "model", "estimator", "state", "version", "fit % pred", "fit % sim"
+        "{:<12} {:<14} {:<10} {:<10} {:>7} {:>13} {:>13} {:<8}\n",
+        "vehicle",
+        "model",
+        "estimator",
+        "state",
+        "version",
+        "val fit % sim",
+        "est fit % sim",
+        "verdict"
     );
     for r in rows {
         let version = r.version.map_or("-".to_string(), |v| v.to_string());
         let pct = |f: Option<f64>| f.map_or("-".to_string(), |f| format!("{f:.1}"));
         out.push_str(&format!(
-            "{:<12} {:<14} {:<10} {:<10} {:>7} {:>11} {:>10}\n",
+            "{:<12} {:<14} {:<10} {:<10} {:>7} {:>13} {:>13} {:<8}\n",
             r.vehicle,
             r.name,
             r.estimator,
             r.state,
             version,
-            pct(r.fit_percent),
-            pct(r.fit_percent_sim)
+            pct(r.validation_fit_percent_sim),
+            pct(r.fit_percent_sim),
+            r.verdict.as_deref().unwrap_or("-")
         ));
+        if !r.reasons.is_empty() {
+            out.push_str(&format!("    why: {}\n", r.reasons.join(", ")));
+        }
         if !r.error.is_empty() {
             out.push_str(&format!("    error: {}\n", r.error));
         }

@@ -18,7 +18,30 @@ async fn the_demo_fleet_identifies_every_bundled_log_with_every_estimator_that_a
         assert_eq!(r.state, "succeeded", "{r:?}");
         assert_eq!(r.version, Some(1), "{r:?}");
     }
+    // Every model carries a verdict, and none that simulates worse than the output's mean on
+    // its validation window is called good or usable.
+    for r in &rows {
+        let verdict = r
+            .verdict
+            .as_deref()
+            .unwrap_or_else(|| panic!("no verdict: {r:?}"));
+        assert!(
+            ["good", "usable", "poor", "useless"].contains(&verdict),
+            "{r:?}"
+        );
+        if r.validation_fit_percent_sim.is_none_or(|f| f < 0.0) {
+            assert!(!["good", "usable"].contains(&verdict), "{r:?}");
+        }
+    }
+    // The PX4 sample never takes off, and its verdict says so.
+    let px4 = rows.iter().find(|r| r.vehicle == "vtol-px4").unwrap();
+    assert_eq!(px4.verdict.as_deref(), Some("useless"), "{px4:?}");
+    assert!(
+        px4.reasons.iter().any(|c| c == "window_not_airborne"),
+        "{px4:?}"
+    );
     let table = sysid_server::demo::table(&rows);
+    eprintln!("{table}");
     assert!(
         table.contains("copter-171") && table.contains("vtol-px4"),
         "{table}"

@@ -26,7 +26,7 @@
 //! | `no_input_information` | on the judged window `skill_sim <= 5` and `skill <= 1`; for models without a one-step predictor (continuous), `skill_sim <= 5` with a simulation fit of at least -20 %; without a simulation, `skill <= 1` | `useless` |
 //! | `simulation_poor` | the judged simulation fit is below 0 % and the input is not found uninformative | `poor` |
 //! | `window_not_airborne` | the log says landed or disarmed in the window (segment checks) | `useless` |
-//! | `closed_loop_suspected` | no reference was given and the model shows feedback: a negative gain, a numerator that changes sign and cancels at DC (`|B(1)| < 0.25 sum |b|`), or a magnitude rising by more than 3 dB per octave at the lowest frequency the window resolves | `poor` |
+//! | `closed_loop_suspected` | no reference was given, the inputs are not themselves references (see [`is_reference_channel`]), and the model shows feedback: a negative gain, a numerator that changes sign and cancels at DC (`|B(1)| < 0.25 sum |b|`), or a magnitude rising by more than 3 dB per octave at the lowest frequency the window resolves | `poor` |
 //! | `unstable_model` | a pole outside the unit circle or in the right half plane | `poor` |
 //! | `fit_cost_poor` | the frequency-domain cost `J > 100` | `poor` |
 //! | `low_coherence` | mean coherence over the fit range below 0.6 | `poor` |
@@ -331,6 +331,45 @@ fn stable_gains(report: &FitReport, poles: &[Pole]) -> Vec<Option<Gain>> {
     dc_gains(&report.model)
 }
 
+/// True for a channel that is a reference by its name, whose fit cannot suffer feedback bias
+/// (nothing in the loop drives it): PX4 setpoint topics (`*_setpoint`, including
+/// `manual_control_setpoint`, the sticks) and `input_rc`, ArduPilot desired values (fields
+/// ending or starting with `Des`: `RATE/RDes`, `ATT/DesRoll`) and pilot inputs (`RCIN`),
+/// MAVLink `RC_CHANNELS*` and `MANUAL_CONTROL`.
+pub fn is_reference_channel(name: &str) -> bool {
+    let (topic, field) = name.rsplit_once('/').unwrap_or(("", name));
+    let topic = topic.split('[').next().unwrap_or(topic);
+    let field = field.split('[').next().unwrap_or(field);
+    topic.ends_with("_setpoint")
+        || topic == "input_rc"
+        || topic == "RCIN"
+        || topic.starts_with("RC_CHANNELS")
+        || topic == "MANUAL_CONTROL"
+        || (field.len() > 3 && (field.ends_with("Des") || field.starts_with("Des")))
+}
+
+/// True when every channel named in every input expression is a reference
+/// ([`is_reference_channel`]).
+fn inputs_are_references(inputs: &[String]) -> bool {
+    !inputs.is_empty()
+        && inputs.iter().all(|e| {
+            let names: Vec<&str> = e
+                .split(['+', ' '])
+                .flat_map(|t| t.split(" - "))
+                .map(|t| {
+                    t.rsplit('*')
+                        .next()
+                        .unwrap_or(t)
+                        .trim()
+                        .trim_start_matches('-')
+                })
+                .filter(|t| t.contains('/') || t.chars().any(char::is_alphabetic))
+                .filter(|t| t.parse::<f64>().is_err())
+                .collect();
+            !names.is_empty() && names.iter().all(|n| is_reference_channel(n))
+        })
+}
+
 /// The feedback signatures of a fitted model (see the module docs), as messages.
 fn feedback_signatures(report: &FitReport, poles: &[Pole]) -> Vec<String> {
     let model = &report.model;
@@ -531,7 +570,7 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
         );
     }
     // Feedback signatures, when no reference took the feedback out.
-    if report.data.reference.is_none() {
+    if report.data.reference.is_none() && !inputs_are_references(&report.data.inputs) {
         let sig = feedback_signatures(report, poles);
         if !sig.is_empty() {
             add(
@@ -642,4 +681,38 @@ pub fn judge(report: &FitReport, poles: &[Pole], findings: Vec<Reason>) -> Quali
         .filter_map(|r| cap(&r.code))
         .fold(base, Verdict::max);
     Quality { verdict, reasons }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn setpoints_and_sticks_are_references_by_name_and_motor_commands_are_not() {
+        for n in [
+            "RATE/RDes",
+            "ATT/DesRoll",
+            "RCIN/C1",
+            "vehicle_rates_setpoint/roll",
+            "vehicle_rates_setpoint[0]/roll",
+            "manual_control_setpoint/y",
+            "RC_CHANNELS/chan1_raw",
+        ] {
+            assert!(is_reference_channel(n), "{n}");
+        }
+        for n in [
+            "RCOU/Ch1",
+            "IMU/GyrX",
+            "actuator_controls_0/control[0]",
+            "RATE/R",
+            "u",
+        ] {
+            assert!(!is_reference_channel(n), "{n}");
+        }
+        assert!(inputs_are_references(&["RATE/RDes".into()]));
+        assert!(inputs_are_references(&["0.5*RCIN/C1 - 750".into()]));
+        assert!(!inputs_are_references(&[
+            "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4".into()
+        ]));
+    }
 }
