@@ -85,7 +85,7 @@ impl From<InterpArg> for Interp {
 /// The fit flags shared by `sysid fit` and `sysid identify` (`#[command(flatten)]` it).
 #[derive(Args, Clone, Debug)]
 pub struct FitSpecArgs {
-    /// Estimator id: arx, armax, lse, cia, freq (see `sysid estimators`).
+    /// Estimator id: arx, armax, oe, lse, cia, freq (see `sysid estimators`).
     #[arg(long)]
     method: String,
     /// Input channel or expression such as `0.25*RCOU/Ch2 - 0.25*RCOU/Ch1` (repeat for several).

@@ -236,10 +236,10 @@ pub fn judged_fit(j: &Judged) -> String {
     }
 }
 
-/// `models list --json` item: `{"model_id", "vehicle", "name", "version", "estimator",
-/// "created_at", "verdict", "fit_percent_sim", "judged_on"}`.
+/// `models list --json` item: exactly the design's keys `{"model_id", "vehicle", "name",
+/// "version", "estimator", "created_at"}` (the verdict is in `models show`'s report and in
+/// the human table).
 pub fn model_json(m: &pb::Model) -> Value {
-    let j = judged(&m.report_json);
     json!({
         "model_id": m.model_id,
         "vehicle": m.vehicle,
@@ -247,9 +247,6 @@ pub fn model_json(m: &pb::Model) -> Value {
         "version": m.version,
         "estimator": m.estimator,
         "created_at": m.created_at,
-        "verdict": j.verdict,
-        "fit_percent_sim": j.fit_percent_sim,
-        "judged_on": j.window,
     })
 }
 

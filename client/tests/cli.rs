@@ -245,7 +245,7 @@ fn estimators_lists_every_registered_method() {
         .iter()
         .map(|e| e["id"].as_str().unwrap())
         .collect();
-    for id in ["arx", "armax", "lse", "cia", "freq"] {
+    for id in ["arx", "armax", "oe", "lse", "cia", "freq"] {
         assert!(ids.contains(&id), "{ids:?}");
     }
 }
@@ -506,6 +506,54 @@ fn freq_on_the_real_roll_axis_reports_coherence_and_an_honest_verdict() {
     assert_eq!(verdict, expected, "J = {j}");
     eprintln!("log171 roll: J = {j:.1} ({verdict}), mean coherence {mean_coh:.3}");
     assert_eq!(r["model"]["kind"], "transfer_function");
+}
+
+fn bundled(rel: &str) -> String {
+    format!("{}/../tests/fixtures/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_freq_fit_that_used_to_panic_exits_cleanly_with_a_verdict() {
+    // Issue 12: this command exited 101 ("Singular value was NaN" in the simulation).
+    let log = bundled("logs/log171.bin");
+    let mut args = vec![
+        "fit",
+        log.as_str(),
+        "--method",
+        "freq",
+        "--input",
+        "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4",
+        "--output",
+        "IMU/GyrX",
+        "--start",
+        "217",
+        "--end",
+        "238.3",
+        "--param",
+        "den=2",
+        "--param",
+        "num=0",
+        "--param",
+        "w_min=6",
+        "--param",
+        "w_max=40",
+    ];
+    // The table form prints the verdict.
+    let out = sysid(&args);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("verdict: "), "{text}");
+    args.push("--json");
+    let r = ok_json(&args);
+    let verdict = r["quality"]["verdict"].as_str().unwrap();
+    assert!(
+        ["good", "usable", "poor", "useless"].contains(&verdict),
+        "{}",
+        r["quality"]
+    );
+    for c in r["model"]["den"].as_array().unwrap() {
+        assert!(c.as_f64().unwrap().is_finite(), "{}", r["model"]);
+    }
 }
 
 /// Two runs of `y(k) = 1.5 y(k-1) - 0.7 y(k-2) + 0.5 u(k-1) + e(k)` (10 ms samples, 600 each)

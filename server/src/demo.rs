@@ -95,6 +95,16 @@ const LOGS: &[DemoLog] = &[
                 params: &[("model", "rate")],
             },
             DemoJob {
+                name: "roll_oe",
+                estimator: "oe",
+                inputs: &[ROLL_MIX],
+                output: "IMU/GyrX",
+                window: ACRO,
+                validation: ACRO_VALIDATION,
+                reference: Some("RATE/RDes"),
+                params: &[("nb", "2"), ("nf", "1"), ("nk", "2")],
+            },
+            DemoJob {
                 name: "roll_loop",
                 estimator: "arx",
                 inputs: &["RATE/RDes"],

@@ -238,7 +238,7 @@ async fn list_estimators_answers_over_grpc_and_http_with_a_token() {
         .unwrap();
     let mut grpc_ids: Vec<&str> = grpc.estimators.iter().map(|e| e.id.as_str()).collect();
     grpc_ids.sort_unstable();
-    assert_eq!(grpc_ids, ["armax", "arx", "cia", "freq", "lse"]);
+    assert_eq!(grpc_ids, ["armax", "arx", "cia", "freq", "lse", "oe"]);
 
     let r = http(
         server.addr,

@@ -11,7 +11,7 @@ async fn the_demo_fleet_identifies_every_bundled_log_with_every_estimator_that_a
     let server = TestServer::start().await;
     let (token, rows) = sysid_server::demo::load(&server.app).await.unwrap();
     let estimators: Vec<&str> = rows.iter().map(|r| r.estimator.as_str()).collect();
-    for id in ["arx", "armax", "freq", "lse", "cia"] {
+    for id in ["arx", "armax", "oe", "freq", "lse", "cia"] {
         assert!(estimators.contains(&id), "{id} missing from {estimators:?}");
     }
     for r in &rows {

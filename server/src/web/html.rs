@@ -116,6 +116,8 @@ td.n{text-align:right;white-space:nowrap}\
 .muted{color:var(--muted)}\
 .flag{display:inline-block;padding:0 .45em;border-radius:.7em;font-size:.85em;font-weight:600;color:#fff;background:var(--bad)}\
 .ok{color:#1a7f37}\
+.verdict{display:inline-block;padding:0 .5em;border-radius:.7em;font-size:.85em;font-weight:600;color:#fff}\
+.verdict.good{background:#1a7f37}.verdict.usable{background:#0b5cad}.verdict.poor{background:#9a6700}.verdict.useless{background:var(--bad)}\
 .error{border:1px solid var(--bad);background:#fdf1f0;color:var(--bad);padding:.6em .9em;border-radius:4px;max-width:60em;white-space:pre-wrap}\
 .notice{border:1px solid var(--line);background:var(--bg);padding:.6em .9em;border-radius:4px;max-width:60em}\
 figure{margin:.6em 0 1.2em}\

@@ -86,11 +86,24 @@ fn config_text(c: Option<&pb::VehicleConfig>) -> String {
     parts.join(" · ")
 }
 
-/// The one-step fit percent of a stored report, read without decoding the whole report.
-fn fit_percents(report_json: &str) -> (Option<f64>, Option<f64>) {
+/// The simulation fit percents (estimation, validation) and the quality verdict of a stored
+/// report, read without decoding the whole report.
+fn fit_percents(report_json: &str) -> (Option<f64>, Option<f64>, Option<String>) {
     let v: serde_json::Value = serde_json::from_str(report_json).unwrap_or_default();
-    let fit = |w: &str| v["metrics"][w]["fit_percent"].as_f64();
-    (fit("estimation"), fit("validation"))
+    let fit = |w: &str| v["metrics"][w]["fit_percent_sim"].as_f64();
+    (
+        fit("estimation"),
+        fit("validation"),
+        v["quality"]["verdict"].as_str().map(str::to_string),
+    )
+}
+
+/// A verdict as a badge (`class="verdict good"` ...), or a dash for reports without one.
+fn verdict_badge(verdict: Option<&str>) -> String {
+    match verdict {
+        Some(v) => format!("<span class=\"verdict {0}\">{0}</span>", esc(v)),
+        None => "–".into(),
+    }
 }
 
 /// The model names of the caller's fleet (one indexed query, filtered by the fleet).
@@ -368,20 +381,22 @@ async fn vehicle_body(s: &Session, app: &App, name: String) -> ApiResult<(String
     } else {
         b.push_str(
             "<table id=\"models\"><tr><th>Name</th><th>Version</th><th>Estimator</th>\
-             <th>Fit % (estimation)</th><th>Fit % (validation)</th><th>Created</th></tr>",
+             <th>Sim. fit % (validation)</th><th>Verdict</th><th>Sim. fit % (estimation)</th>\
+             <th>Created</th></tr>",
         );
         for m in &models.models {
-            let (fit, val) = fit_percents(&m.report_json);
+            let (fit, val, verdict) = fit_percents(&m.report_json);
             let _ = write!(
                 b,
                 "<tr><td>{}</td><td class=\"n\">{}</td><td>{} v{}</td><td class=\"n\">{}</td>\
-                 <td class=\"n\">{}</td><td>{}</td></tr>",
+                 <td>{}</td><td class=\"n\">{}</td><td>{}</td></tr>",
                 model_link(&m.model_id, &m.name),
                 m.version,
                 esc(&m.estimator),
                 m.estimator_version,
-                fit.map_or_else(String::new, num),
                 val.map_or_else(String::new, num),
+                verdict_badge(verdict.as_deref()),
+                fit.map_or_else(String::new, num),
                 esc(&when(&m.created_at))
             );
         }
@@ -577,6 +592,30 @@ type MetricOf = fn(&Metrics) -> Option<f64>;
 
 /// Data, metrics and diagnostics of the report.
 fn report_sections(b: &mut String, r: &FitReport) {
+    if let Some(q) = &r.quality {
+        let judged = if r.metrics.validation.is_some() {
+            "validation"
+        } else {
+            "estimation"
+        };
+        let _ = write!(
+            b,
+            "<h2>Quality</h2><p id=\"verdict\">Verdict: {} (judged on the {judged} window)</p>",
+            verdict_badge(Some(q.verdict.as_str()))
+        );
+        if !q.reasons.is_empty() {
+            b.push_str("<ul id=\"reasons\">");
+            for reason in &q.reasons {
+                let _ = write!(
+                    b,
+                    "<li><code>{}</code> {}</li>",
+                    esc(&reason.code),
+                    esc(&reason.message)
+                );
+            }
+            b.push_str("</ul>");
+        }
+    }
     let d = &r.data;
     let _ = write!(
         b,
@@ -610,10 +649,18 @@ fn report_sections(b: &mut String, r: &FitReport) {
         b.push_str("<th>Validation</th>");
     }
     b.push_str("</tr>");
-    let rows: [(&str, MetricOf); 11] = [
+    let rows: [(&str, MetricOf); 15] = [
         ("samples", |m| Some(m.samples as f64)),
-        ("fit % (one-step prediction)", |m| Some(m.fit_percent)),
         ("fit % (simulation)", |m| m.fit_percent_sim),
+        ("baseline fit % (simulation)", |m| {
+            m.baseline_fit_percent_sim
+        }),
+        ("skill (simulation)", |m| m.skill_sim),
+        ("fit % (one-step prediction)", |m| Some(m.fit_percent)),
+        ("baseline fit % (one step, input-free AR)", |m| {
+            m.baseline_fit_percent
+        }),
+        ("skill (one step)", |m| m.skill),
         ("R²", |m| Some(m.r2)),
         ("SSE", |m| Some(m.sse)),
         ("MSE", |m| Some(m.mse)),
@@ -624,7 +671,11 @@ fn report_sections(b: &mut String, r: &FitReport) {
         ("Theil inequality (TIC)", |m| m.tic),
     ];
     for (label, get) in rows {
-        let cell = |m: &Metrics| get(m).map_or_else(|| "–".to_string(), num);
+        let cell = |m: &Metrics| {
+            get(m)
+                .filter(|v| v.is_finite())
+                .map_or_else(|| "–".to_string(), num)
+        };
         let _ = write!(b, "<tr><th>{label}</th><td class=\"n\">{}</td>", cell(est));
         if let Some(v) = val {
             let _ = write!(b, "<td class=\"n\">{}</td>", cell(v));

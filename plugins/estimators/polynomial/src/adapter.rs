@@ -8,6 +8,7 @@ use sysid_core::{
 
 use crate::armax::{ARMAX_ID, ARMAX_VERSION, Armax, ArmaxMethod, ArmaxParams, MAX_ITER};
 use crate::arx::{ARX_ID, ARX_VERSION, Arx, ArxParams, Criterion, MAX_SEARCH_ORDER, OrderSearch};
+use crate::oe::{MAX_ITER as OE_MAX_ITER, OE_ID, OE_VERSION, Oe, OeParams};
 use crate::orders::MAX_ORDER;
 
 const ORDER_MAX: i64 = MAX_ORDER as i64;
@@ -133,6 +134,67 @@ pub fn armax_specs() -> Vec<ParamSpec> {
     ]
 }
 
+/// The parameter table of `oe`.
+pub fn oe_specs() -> Vec<ParamSpec> {
+    vec![
+        ParamSpec::new(
+            "nb",
+            Some("2"),
+            int_list(0, ORDER_MAX),
+            "B coefficients per input: one value for all inputs or a comma list in input order",
+        ),
+        ParamSpec::new(
+            "nf",
+            Some("2"),
+            int(0, ORDER_MAX),
+            "order of F (the denominator shared by every input)",
+        ),
+        ParamSpec::new(
+            "nk",
+            Some("1"),
+            int_list(0, ORDER_MAX),
+            "input delay in samples: one value for all inputs or a comma list in input order",
+        ),
+        ParamSpec::new(
+            "max_iter",
+            Some("100"),
+            int(1, OE_MAX_ITER as i64),
+            "Levenberg-Marquardt step limit",
+        ),
+        ParamSpec::new(
+            "tol",
+            Some("1e-8"),
+            ParamKind::Float {
+                min: 0.0,
+                max: 0.999_999,
+            },
+            "relative parameter change that stops the iteration",
+        ),
+    ]
+}
+
+/// `OeParams` from raw parameters.
+pub fn oe_params_from_raw(raw: &RawParams) -> Result<OeParams> {
+    raw.check_against(OE_ID, &oe_specs())?;
+    let mut p = OeParams::default();
+    if let Some(v) = raw.usize_list("nb", MAX_ORDER)? {
+        p.nb = v;
+    }
+    if let Some(v) = raw.usize("nf", MAX_ORDER)? {
+        p.nf = v;
+    }
+    if let Some(v) = raw.usize_list("nk", MAX_ORDER)? {
+        p.nk = v;
+    }
+    if let Some(v) = raw.usize("max_iter", OE_MAX_ITER)? {
+        p.max_iter = v;
+    }
+    if let Some(v) = raw.float("tol", 0.0, 0.999_999)? {
+        p.tol = v;
+    }
+    Ok(p)
+}
+
 /// `ArxParams` from raw parameters (keys and ranges already checked against the specs).
 pub fn arx_params_from_raw(raw: &RawParams) -> Result<ArxParams> {
     raw.check_against(ARX_ID, &arx_specs())?;
@@ -242,6 +304,10 @@ impl Estimator for ArxEstimator {
         let checked = arx_params_from_raw(params)?.check(data.n_inputs())?;
         Ok(Arx::new(checked).fit(data, ctx)?.into_fitted_model())
     }
+
+    fn uses_reference(&self) -> bool {
+        true
+    }
 }
 
 /// The `armax` estimator on raw parameters (adapter of [`ArmaxParams`] / [`Armax`]).
@@ -267,5 +333,35 @@ impl Estimator for ArmaxEstimator {
     fn fit(&self, data: &Dataset, params: &RawParams, ctx: &FitContext) -> Result<FittedModel> {
         let checked = armax_params_from_raw(params)?.check(data.n_inputs())?;
         Ok(Armax::new(checked).fit(data, ctx)?.into_fitted_model())
+    }
+}
+
+/// The `oe` estimator on raw parameters (adapter of [`OeParams`] / [`Oe`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OeEstimator;
+
+impl Estimator for OeEstimator {
+    fn info(&self) -> EstimatorInfo {
+        EstimatorInfo {
+            id: OE_ID.to_string(),
+            version: OE_VERSION,
+            summary: "output-error polynomial model by Levenberg-Marquardt on the simulation \
+                      error, F kept stable (y = B/F u + e)"
+                .to_string(),
+            params: oe_specs(),
+        }
+    }
+
+    fn check_params(&self, params: &RawParams, n_inputs: usize) -> Result<()> {
+        oe_params_from_raw(params)?.check(n_inputs).map(|_| ())
+    }
+
+    fn fit(&self, data: &Dataset, params: &RawParams, ctx: &FitContext) -> Result<FittedModel> {
+        let checked = oe_params_from_raw(params)?.check(data.n_inputs())?;
+        Ok(Oe::new(checked).fit(data, ctx)?.into_fitted_model())
+    }
+
+    fn uses_reference(&self) -> bool {
+        true
     }
 }

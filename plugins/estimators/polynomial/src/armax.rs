@@ -267,7 +267,7 @@ pub struct FittedArmax {
 }
 
 /// Relative change `|a - b| / |a|`.
-fn rel_change(new: &[f64], old: &[f64]) -> f64 {
+pub(crate) fn rel_change(new: &[f64], old: &[f64]) -> f64 {
     let num: f64 = new.iter().zip(old).map(|(a, b)| (a - b) * (a - b)).sum();
     let den: f64 = new.iter().map(|a| a * a).sum();
     if den > 0.0 {
@@ -313,7 +313,7 @@ fn innovations(
 }
 
 /// True when every zero of `C = [1, c..]` lies strictly inside the unit circle.
-fn minimum_phase(c: &[f64]) -> bool {
+pub(crate) fn minimum_phase(c: &[f64]) -> bool {
     let mut poly = vec![1.0];
     poly.extend_from_slice(c);
     sysid_core::poles::roots(&poly)
@@ -322,7 +322,7 @@ fn minimum_phase(c: &[f64]) -> bool {
 }
 
 /// Reflects zeros of `C = [1, c..]` outside (or on) the unit circle to the inside.
-fn stabilise(c: &[f64]) -> Vec<f64> {
+pub(crate) fn stabilise(c: &[f64]) -> Vec<f64> {
     let mut poly = vec![1.0];
     poly.extend_from_slice(c);
     let roots = sysid_core::poles::roots(&poly);

@@ -9,6 +9,11 @@
 //! errors are `sqrt(diag(sigma^2 (R^T R)^-1))`, `sigma^2 = SSE / (rows - d)`. A dataset in
 //! several segments (split at gaps) contributes the rows `k0..N_s-1` of every segment `s`: no
 //! regressor mixes samples of two segments.
+//!
+//! With a reference in the dataset (closed loop) the estimate is the instrumental-variable one
+//! of [`crate::closed_loop`] (instruments built from the reference only), and `orders=auto`
+//! ranks the candidates by the criterion of their simulation error from the
+//! reference-explained inputs (`V = sum (y - (B/A) û)^2 / N`).
 
 use serde::Serialize;
 use sysid_core::{
@@ -16,12 +21,13 @@ use sysid_core::{
 };
 use sysid_linalg::{LeastSquares, LsSolution};
 
+use crate::closed_loop::{self, Stage1};
 use crate::orders::{self, MAX_ORDER, Orders};
 
 /// Estimator id of ARX.
 pub const ARX_ID: &str = "arx";
 /// Version of the ARX estimator.
-pub const ARX_VERSION: u32 = 1;
+pub const ARX_VERSION: u32 = 2;
 /// Largest `na_max`, `nb_max`, `nk_max` of the grid search.
 pub const MAX_SEARCH_ORDER: usize = 30;
 /// Largest number of candidates of the grid search.
@@ -287,6 +293,9 @@ pub struct FittedArx {
     pub parameters: Vec<Parameter>,
     /// The searched grid, for `orders=auto`.
     pub order_search: Option<(Criterion, Vec<OrderCandidate>)>,
+    /// With a reference (instrumental variables): the share of each input's variance the
+    /// reference explains.
+    pub reference_explained: Option<Vec<f64>>,
 }
 
 /// Solves one ARX regression on the rows `k0..N` of every segment (internal signs).
@@ -333,10 +342,17 @@ impl Arx {
                 ),
             ));
         }
+        let stage1 = match data.reference {
+            Some(_) => {
+                ctx.progress(0.05, "arx: first stage on the reference");
+                Some(closed_loop::stage1(data)?)
+            }
+            None => None,
+        };
         let (orders, order_search) = match &self.params.search {
             None => (self.params.orders.clone(), None),
             Some(search) => {
-                let (best, table) = search_orders(search, data, ctx)?;
+                let (best, table) = search_orders(search, data, ctx, stage1.as_ref())?;
                 (best, Some((search.criterion, table)))
             }
         };
@@ -344,9 +360,15 @@ impl Arx {
         orders.require_rows(data)?;
         ctx.check()?;
         ctx.progress(0.9, "arx: least squares");
-        let mut solution = solve_arx(&orders, orders.k0(), data)
-            .map_err(|e| orders::ls_error(e, &orders, &data.input_names))?;
-        orders::to_matlab_signs(&mut solution, orders.na);
+        let solution = match &stage1 {
+            Some(s1) => closed_loop::iv_arx_with(&orders, data, s1)?,
+            None => {
+                let mut s = solve_arx(&orders, orders.k0(), data)
+                    .map_err(|e| orders::ls_error(e, &orders, &data.input_names))?;
+                orders::to_matlab_signs(&mut s, orders.na);
+                s
+            }
+        };
         let polynomial = orders.polynomial(&solution.theta, data.sample_time);
         let parameters = orders::parameters(&orders, &solution, &data.input_names);
         ctx.progress(1.0, "arx: done");
@@ -356,6 +378,7 @@ impl Arx {
             polynomial,
             parameters,
             order_search,
+            reference_explained: stage1.map(|s| s.explained),
         })
     }
 }
@@ -367,6 +390,7 @@ fn search_orders(
     search: &OrderSearch,
     data: &Dataset,
     ctx: &FitContext,
+    stage1: Option<&Stage1>,
 ) -> Result<(Orders, Vec<OrderCandidate>)> {
     let n_inputs = data.n_inputs();
     let largest = Orders {
@@ -401,9 +425,20 @@ fn search_orders(
                     nk: vec![nk; n_inputs],
                     nc: 0,
                 };
-                match solve_arx(&cand, k0, data) {
+                let solved = match stage1 {
+                    None => solve_arx(&cand, k0, data)
+                        .map_err(|e| orders::ls_error(e, &cand, &data.input_names)),
+                    Some(s1) => closed_loop::iv_arx_with(&cand, data, s1),
+                };
+                match solved {
                     Ok(sol) => {
-                        let loss = sol.sse / rows as f64;
+                        let loss = match stage1 {
+                            None => sol.sse / sol.rows.max(1) as f64,
+                            Some(s1) => {
+                                closed_loop::iv_simulation_loss(&cand, &sol.theta, data, s1)
+                            }
+                        };
+                        let rows = if stage1.is_some() { sol.rows } else { rows };
                         let value = search.criterion.value(loss, cand.n_params(), rows);
                         if best.as_ref().is_none_or(|(b, _)| value < *b) {
                             best = Some((value, cand));
@@ -418,7 +453,7 @@ fn search_orders(
                     }
                     Err(e) => {
                         if first_error.is_none() {
-                            first_error = Some(orders::ls_error(e, &cand, &data.input_names));
+                            first_error = Some(e);
                         }
                         table.push(OrderCandidate {
                             na,
@@ -456,6 +491,18 @@ impl FittedArx {
         diagnostics
             .extra
             .insert("rows".into(), self.solution.rows.into());
+        if let Some(explained) = self.reference_explained {
+            diagnostics.extra.insert(
+                "closed_loop".into(),
+                "instrumental variables: instruments from the reference's first stage and \
+                 the noise-free simulation (the inputs' feedback part is not used)"
+                    .into(),
+            );
+            diagnostics.extra.insert(
+                "reference_explained".into(),
+                serde_json::to_value(explained).unwrap_or(serde_json::Value::Null),
+            );
+        }
         if let Some((criterion, table)) = self.order_search {
             diagnostics
                 .extra

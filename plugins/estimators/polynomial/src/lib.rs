@@ -1,5 +1,5 @@
-//! `sysid-polynomial`: discrete polynomial models, estimators `arx` and `armax`
-//! (METHODS.md 0, 3, 4, 5; paper 003).
+//! `sysid-polynomial`: discrete polynomial models, estimators `arx`, `armax` and `oe`
+//! (METHODS.md 0, 3, 4, 5; paper 003), and their closed-loop identification with a reference.
 //!
 //! What it is: MATLAB-convention polynomial models
 //!
@@ -20,6 +20,13 @@
 //! - `armax` ([`Armax`]): extended least squares (`method=els`, paper 003) or the
 //!   prediction-error method (`method=pem`, Levenberg-Marquardt on the one-step prediction
 //!   error, what MATLAB's `armax` does), see [`armax`].
+//! - `oe` ([`Oe`]): output error `y = B/F u + e`, Levenberg-Marquardt on the simulation error
+//!   with F kept stable (MATLAB's `oe`), see [`oe`].
+//!
+//! Closed loop: with a reference in the dataset (`--reference`), `arx` is estimated by
+//! instrumental variables built from the reference and `oe` by the two-stage method (inputs
+//! replaced by the part the reference explains); `armax` ignores the reference and says so.
+//! Equations in [`closed_loop`].
 //!
 //! Parameters (`--param KEY=VALUE`):
 //!
@@ -35,6 +42,9 @@
 //! | `method` (armax) | els | extended least squares or prediction error | `els\|pem` |
 //! | `max_iter` (armax) | 100 | iteration limit | 1..=10000 |
 //! | `tol` (armax) | 1e-8 | relative parameter change that stops the iteration | [0, 1) |
+//! | `nf` (oe) | 2 | order of F, shared by every input | 0..=100 |
+//! | `nb`, `nk` (oe) | 2, 1 | as for arx | as for arx |
+//! | `max_iter`, `tol` (oe) | 100, 1e-8 | as for armax | as for armax |
 //!
 //! Output: [`sysid_core::Model::Polynomial`] (idpoly arrays: `b` per input padded with `nk`
 //! leading zeros), parameters `a1..`, `b<lag>` (`b<lag>[<input>]` with several inputs), `c1..`
@@ -57,12 +67,15 @@
 //! holds samples of two segments, and the ARMAX residual recursion and `1/C` filters restart
 //! in every segment. With one segment nothing changes.
 //!
-//! What it is not: no recursive (online) estimation, no output-error or Box-Jenkins models,
-//! no multi-output models, no offset term (detrend the dataset instead).
+//! What it is not: no recursive (online) estimation, no Box-Jenkins models, no per-input F
+//! in `oe` (one shared denominator), no multi-output models, no offset term (detrend the
+//! dataset instead).
 
 pub mod adapter;
 pub mod armax;
 pub mod arx;
+pub mod closed_loop;
+pub mod oe;
 pub mod orders;
 
 #[cfg(test)]
@@ -71,16 +84,21 @@ mod segment_tests;
 use sysid_core::Estimator;
 
 pub use adapter::{
-    ArmaxEstimator, ArxEstimator, armax_params_from_raw, armax_specs, arx_params_from_raw,
-    arx_specs,
+    ArmaxEstimator, ArxEstimator, OeEstimator, armax_params_from_raw, armax_specs,
+    arx_params_from_raw, arx_specs, oe_params_from_raw, oe_specs,
 };
 pub use armax::{Armax, ArmaxMethod, ArmaxParams, CheckedArmaxParams, FittedArmax};
 pub use arx::{
     Arx, ArxParams, CheckedArxParams, Criterion, FittedArx, OrderCandidate, OrderSearch,
 };
+pub use oe::{CheckedOeParams, FittedOe, Oe, OeParams};
 pub use orders::Orders;
 
-/// The estimators of this crate: `arx` and `armax`.
+/// The estimators of this crate: `arx`, `armax` and `oe`.
 pub fn estimators() -> Vec<Box<dyn Estimator>> {
-    vec![Box::new(ArxEstimator), Box::new(ArmaxEstimator)]
+    vec![
+        Box::new(ArxEstimator),
+        Box::new(ArmaxEstimator),
+        Box::new(OeEstimator),
+    ]
 }

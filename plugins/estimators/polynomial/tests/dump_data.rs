@@ -13,4 +13,5 @@ fn dump_table1_records_as_csv() {
     write_csv(&format!("{dir}/altitude.csv"), &table1_data(ALTITUDE, 3));
     write_csv(&format!("{dir}/roll.csv"), &table1_data(ROLL, 1));
     write_csv(&format!("{dir}/pitch.csv"), &table1_data(PITCH, 2));
+    write_csv(&format!("{dir}/oe.csv"), &oe_data(7));
 }

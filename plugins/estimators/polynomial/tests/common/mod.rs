@@ -101,3 +101,30 @@ pub fn write_csv(path: &str, d: &Dataset) {
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
+
+/// The hidden output-error model of the `oe` tests: `F = 1 - 1.5 q^-1 + 0.7 q^-2`,
+/// `B = 0.5 q^-1 + 0.3 q^-2` (nb 2, nf 2, nk 1).
+pub const OE_F: [f64; 3] = [1.0, -1.5, 0.7];
+/// See [`OE_F`].
+pub const OE_B: [f64; 3] = [0.0, 0.5, 0.3];
+
+/// `y = B/F u + v`: u a PRBS +-1 held 3 samples, v white noise (std 0.3) through
+/// `1 / (1 - 0.9 q^-1)` (coloured, so ARX is biased); 0.1 s samples, N = 2000.
+pub fn oe_data(seed: u64) -> Dataset {
+    let mut rng = Rng::new(seed);
+    let u = rng.prbs(N, 1.0, 3);
+    let w = rng.white(N, 0.3);
+    let x = simulate(
+        &OE_F,
+        &[OE_B.to_vec()],
+        &[1.0],
+        std::slice::from_ref(&u),
+        &vec![0.0; N],
+    );
+    let mut v = vec![0.0; N];
+    for k in 0..N {
+        v[k] = w[k] + if k > 0 { 0.9 * v[k - 1] } else { 0.0 };
+    }
+    let y: Vec<f64> = x.iter().zip(&v).map(|(a, b)| a + b).collect();
+    Dataset::new(0.1, vec![u], y, vec!["u".into()], "y".into()).unwrap()
+}
