@@ -717,7 +717,7 @@ async fn with_a_certificate_configured_the_server_speaks_tls_to_the_client_libra
         .list_estimators(pb::ListEstimatorsRequest {})
         .await
         .unwrap();
-    assert_eq!(estimators.estimators.len(), 5);
+    assert_eq!(estimators.estimators.len(), 6);
 
     // Plain text on the TLS port gets no HTTP answer.
     let r = http(addr, "GET", "/healthz", None, b"").await;

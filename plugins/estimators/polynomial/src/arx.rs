@@ -27,7 +27,7 @@ use crate::orders::{self, MAX_ORDER, Orders};
 /// Estimator id of ARX.
 pub const ARX_ID: &str = "arx";
 /// Version of the ARX estimator.
-pub const ARX_VERSION: u32 = 2;
+pub const ARX_VERSION: u32 = 1;
 /// Largest `na_max`, `nb_max`, `nk_max` of the grid search.
 pub const MAX_SEARCH_ORDER: usize = 30;
 /// Largest number of candidates of the grid search.

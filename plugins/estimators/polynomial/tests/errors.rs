@@ -15,12 +15,19 @@ fn fit_err(est: &dyn Estimator, data: &Dataset, params: RawParams) -> Error {
 }
 
 #[test]
-fn registry_lists_arx_and_armax_version_one() {
+fn registry_lists_arx_armax_and_oe_version_one() {
     let ids: Vec<(String, u32)> = estimators()
         .iter()
         .map(|e| (e.info().id, e.info().version))
         .collect();
-    assert_eq!(ids, [("arx".to_string(), 1), ("armax".to_string(), 1)]);
+    assert_eq!(
+        ids,
+        [
+            ("arx".to_string(), 1),
+            ("armax".to_string(), 1),
+            ("oe".to_string(), 1)
+        ]
+    );
 }
 
 #[test]
@@ -148,7 +155,7 @@ fn unknown_parameter_names_are_refused_naming_the_key() {
             .unwrap_err();
         assert_eq!(err.field(), Some("order"));
         let msg = err.to_string();
-        assert!(msg.contains("`order`") && msg.contains("na"), "{msg}");
+        assert!(msg.contains("`order`") && msg.contains("nb"), "{msg}");
         // fit refuses it too, before touching the data.
         let data = table1_data(ROLL, 1);
         let err = fit_err(est.as_ref(), &data, RawParams::new().with("nz", 1));
