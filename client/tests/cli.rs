@@ -16,7 +16,7 @@ fn sysid(args: &[&str]) -> Output {
 fn dryer() -> String {
     concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../tests/fixtures/daisy/dryer.dat"
+        "/../tests/fixtures/datasets/daisy/dryer.dat"
     )
     .to_string()
 }
@@ -354,7 +354,7 @@ fn bad_requests_give_one_clear_sentence_naming_what_is_wrong() {
 }
 
 fn shared(rel: &str) -> String {
-    format!("{}/../../shared/data/{rel}", env!("CARGO_MANIFEST_DIR"))
+    format!("{}/../tests/fixtures/{rel}", env!("CARGO_MANIFEST_DIR"))
 }
 
 fn stable_with_positive_fit(r: &Value) {
@@ -515,7 +515,7 @@ fn bundled(rel: &str) -> String {
 #[test]
 fn the_freq_fit_that_used_to_panic_exits_cleanly_with_a_verdict() {
     // Issue 12: this command exited 101 ("Singular value was NaN" in the simulation).
-    let log = bundled("logs/log171.bin");
+    let log = bundled("logs/ardupilot/log171.bin");
     let mut args = vec![
         "fit",
         log.as_str(),

@@ -54,7 +54,7 @@ const AIRBORNE_VALIDATION: Option<(f64, f64)> = Some((200.0, 238.3));
 
 const LOGS: &[DemoLog] = &[
     DemoLog {
-        file: "log171.bin",
+        file: "ardupilot/log171.bin",
         vehicle: "copter-171",
         config: || pb::VehicleConfig {
             mass_kg: Some(1.5),
@@ -147,7 +147,7 @@ const LOGS: &[DemoLog] = &[
         ],
     },
     DemoLog {
-        file: "sample_log_small.ulg",
+        file: "px4/sample_log_small.ulg",
         vehicle: "vtol-px4",
         config: || pb::VehicleConfig {
             mass_kg: None,
@@ -307,7 +307,7 @@ async fn upload(
         ApiError::new(
             crate::Code::Unavailable,
             format!(
-                "cannot read the bundled log `{}`: {e}; run the demo from the repository, or set SYSID_DEMO_LOGS to the folder holding log171.bin and sample_log_small.ulg",
+                "cannot read the bundled log `{}`: {e}; run the demo from the repository, or set SYSID_DEMO_LOGS to the folder holding ardupilot/log171.bin and px4/sample_log_small.ulg",
                 path.display()
             ),
         )

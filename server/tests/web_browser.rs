@@ -166,7 +166,10 @@ async fn model_of(app: &App, p: &Principal, job_id: &str) -> String {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_browser_logs_in_sees_the_fleet_and_the_bode_plot_of_a_freq_model() {
     if std::env::var("SYSID_SKIP_BROWSER").as_deref() == Ok("1") {
-        eprintln!("skipped: SYSID_SKIP_BROWSER=1 (the web page is not tested in a browser)");
+        sysid_test_kit::skip(
+            "the browser (SYSID_SKIP_BROWSER=1)",
+            "unset SYSID_SKIP_BROWSER to test the web page in headless Chromium",
+        );
         return;
     }
     let driver_exe = which("chromedriver");
@@ -174,12 +177,12 @@ async fn a_browser_logs_in_sees_the_fleet_and_the_bode_plot_of_a_freq_model() {
         .into_iter()
         .find_map(which);
     let (Some(driver_exe), Some(browser_exe)) = (driver_exe, browser_exe) else {
-        panic!(
-            "this test drives headless Chromium through chromedriver, and `chromium` or \
-             `chromedriver` is not on PATH: run `.ci/run` (it installs Debian's chromium and \
-             chromium-driver), or `apt-get install chromium chromium-driver`; set \
-             SYSID_SKIP_BROWSER=1 to skip this test"
+        sysid_test_kit::skip(
+            "`chromium` or `chromedriver` on PATH (the web page's browser test)",
+            "`.ci/run` installs Debian's chromium and chromium-driver, or run \
+             `apt-get install chromium chromium-driver`",
         );
+        return;
     };
 
     // A server on port 0 serving the page and the API, with workers for the jobs.
@@ -206,7 +209,8 @@ async fn a_browser_logs_in_sees_the_fleet_and_the_bode_plot_of_a_freq_model() {
         .unwrap()
         .token;
     let p = app.authenticate(Some(&token)).await.unwrap();
-    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/logs/log171.bin");
+    let log =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/logs/ardupilot/log171.bin");
     let log_id = upload(&app, &p, &log).await;
     let arx = submit(
         &app,

@@ -13,7 +13,7 @@ use sysid_plugins::FitRequest;
 pub fn dryer() -> FlightLog {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../tests/fixtures/daisy/dryer.dat"
+        "/../tests/fixtures/datasets/daisy/dryer.dat"
     );
     let opts = DecodeOptions {
         columns: Some(vec!["u".into(), "y".into()]),

@@ -23,7 +23,7 @@ async fn bad_job_submissions_name_the_field_and_queue_nothing() {
     let token = server.token("alpha", Role::Write).await;
     let c = server.client(&token).await;
     let up = c
-        .upload_file(&fixture("logs/log171.bin"), "copter-1", |_| {})
+        .upload_file(&fixture("logs/ardupilot/log171.bin"), "copter-1", |_| {})
         .await
         .unwrap();
     let good = roll_job(&up.log_id, "copter-1", 177.0, 254.0);
@@ -102,7 +102,7 @@ async fn bad_uploads_are_refused_and_leave_nothing_behind() {
     let server = TestServer::start_with(|c| c.max_upload_bytes = 1 << 20).await;
     let token = server.token("alpha", Role::Write).await;
     let c = server.client(&token).await;
-    let small = std::fs::read(fixture("logs/sample_log_small.ulg")).unwrap();
+    let small = std::fs::read(fixture("logs/px4/sample_log_small.ulg")).unwrap();
     let meta = |bytes: &[u8]| pb::UploadMetadata {
         vehicle: "copter-1".into(),
         file_name: "f.ulg".into(),
@@ -113,7 +113,7 @@ async fn bad_uploads_are_refused_and_leave_nothing_behind() {
 
     // Oversize: log171 is 2.9 MB against a 1 MiB limit.
     let e = c
-        .upload_file(&fixture("logs/log171.bin"), "copter-1", |_| {})
+        .upload_file(&fixture("logs/ardupilot/log171.bin"), "copter-1", |_| {})
         .await
         .unwrap_err();
     refused(e, Code::ResourceExhausted, "metadata.size");

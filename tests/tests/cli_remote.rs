@@ -179,7 +179,7 @@ fn sorted(k: &[&str]) -> Vec<String> {
 }
 
 fn log171() -> String {
-    fixture("logs/log171.bin").display().to_string()
+    fixture("logs/ardupilot/log171.bin").display().to_string()
 }
 
 /// `sysid identify LOG --wait --json` for the ARX(2,3,1) roll model of log171 on 177..254 s.

@@ -12,7 +12,7 @@ async fn a_real_flight_goes_from_upload_to_versioned_models_over_grpc() {
     let server = TestServer::start().await;
     let token = server.token("alpha", Role::Write).await;
     let client = server.client(&token).await;
-    let path = fixture("logs/log171.bin");
+    let path = fixture("logs/ardupilot/log171.bin");
     let bytes = std::fs::read(&path).unwrap();
 
     let mut seen = Vec::new();
@@ -150,7 +150,7 @@ async fn the_same_flight_goes_from_upload_to_a_model_over_http() {
     let server = TestServer::start().await;
     let token = server.token("alpha", Role::Write).await;
     let http = server.http();
-    let bytes = std::fs::read(fixture("logs/log171.bin")).unwrap();
+    let bytes = std::fs::read(fixture("logs/ardupilot/log171.bin")).unwrap();
     let sha = sha256_hex(&bytes);
     let (status, up) = http
         .upload(&token, "copter-1", "log171.bin", bytes.clone(), &sha)

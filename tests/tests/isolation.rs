@@ -220,9 +220,13 @@ fn calls() -> Vec<(&'static str, Kind, Call)> {
         }),
         ("UploadLog", Kind::Write, |c, _| {
             Box::pin(async move {
-                c.upload_file(&fixture("logs/sample_log_small.ulg"), "copter-1", |_| {})
-                    .await
-                    .map(drop)
+                c.upload_file(
+                    &fixture("logs/px4/sample_log_small.ulg"),
+                    "copter-1",
+                    |_| {},
+                )
+                .await
+                .map(drop)
             })
         }),
         ("CreateToken", Kind::Admin, |c, _| {
@@ -262,7 +266,7 @@ async fn every_call_with_a_foreign_read_only_revoked_or_missing_token_is_refused
     let admin = server.token("alpha", Role::Admin).await;
     let a = server.client(&admin).await;
     let up = a
-        .upload_file(&fixture("logs/log171.bin"), "copter-1", |_| {})
+        .upload_file(&fixture("logs/ardupilot/log171.bin"), "copter-1", |_| {})
         .await
         .unwrap();
     let job = a

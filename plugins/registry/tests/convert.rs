@@ -13,7 +13,7 @@ use times::strictly_increasing;
 
 fn shared(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
+        .join("../../tests/fixtures")
         .join(rel)
 }
 

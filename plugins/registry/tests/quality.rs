@@ -123,7 +123,7 @@ fn validation_after_a_start_without_an_end_ends_the_estimation_window_there() {
         sample_time: Some(0.08),
         ..DecodeOptions::default()
     };
-    let log = decode_file(&fixture("daisy/dryer.dat"), None, &opts).unwrap();
+    let log = decode_file(&fixture("datasets/daisy/dryer.dat"), None, &opts).unwrap();
     let mut req = request("arx", "u", "y", &[("na", "2"), ("nb", "2"), ("nk", "1")]);
     req.validation = Some((Some(40.0), None));
     let r = fit(&log, &req, &FitContext::default()).unwrap();
@@ -229,7 +229,12 @@ fn a_window_ending_in_a_flip_and_an_inverted_vehicle_is_flagged_with_its_times()
 const ROLL_MIX: &str = "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4";
 
 fn log171() -> FlightLog {
-    decode_file(&fixture("logs/log171.bin"), None, &DecodeOptions::default()).unwrap()
+    decode_file(
+        &fixture("logs/ardupilot/log171.bin"),
+        None,
+        &DecodeOptions::default(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -293,7 +298,7 @@ fn the_real_crash_at_the_end_of_log171_is_flagged_and_trimmed_away() {
 #[test]
 fn the_px4_sample_log_never_leaves_the_ground_and_its_roll_model_is_useless() {
     let log = decode_file(
-        &fixture("logs/sample_log_small.ulg"),
+        &fixture("logs/px4/sample_log_small.ulg"),
         None,
         &DecodeOptions::default(),
     )

@@ -952,7 +952,7 @@ mod tests {
 
     const DRYER: &str = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../tests/fixtures/daisy/dryer.dat"
+        "/../tests/fixtures/datasets/daisy/dryer.dat"
     );
 
     struct Fixture {
@@ -1087,7 +1087,7 @@ mod tests {
         let f = fixture().await;
         let bytes = std::fs::read(DRYER).unwrap();
         let up = upload(&f, &f.writer, "dryer-1", &bytes).await.unwrap();
-        // `sha256sum tests/fixtures/daisy/dryer.dat` (also in tests/fixtures/README.md).
+        // `sha256sum tests/fixtures/datasets/daisy/dryer.dat` (also in tests/fixtures/README.md).
         assert_eq!(
             up.sha256,
             "adcb2f5a1d9e174d08dd49f7f037626745b5e69cbda0bc1e8dca2a7c687d4538"

@@ -1408,7 +1408,7 @@ pub(super) mod tests {
     fn dryer_report() -> sysid_core::FitReport {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../tests/fixtures/daisy/dryer.dat"
+            "/../tests/fixtures/datasets/daisy/dryer.dat"
         );
         let opts = sysid_core::DecodeOptions {
             columns: Some(vec!["u".into(), "y".into()]),

@@ -1,5 +1,5 @@
 //! Tests of the job calls and the workers, on a temporary data directory with the dryer data
-//! (DaISy 96-006, `tests/fixtures/daisy/dryer.dat`) as the log.
+//! (DaISy 96-006, `tests/fixtures/datasets/daisy/dryer.dat`) as the log.
 #![allow(clippy::unwrap_used)]
 
 use std::sync::Arc;
@@ -21,7 +21,7 @@ use crate::error::Code;
 fn dryer_csv() -> Vec<u8> {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../tests/fixtures/daisy/dryer.dat"
+        "/../tests/fixtures/datasets/daisy/dryer.dat"
     );
     let text = std::fs::read_to_string(path).unwrap();
     let mut csv = String::from("t,u,y\n");

@@ -1,4 +1,4 @@
-//! The real roll of log171 (tests/fixtures/logs/log171.bin, ArduCopter 3.3 quad-X, see
+//! The real roll of log171 (tests/fixtures/logs/ardupilot/log171.bin, ArduCopter 3.3 quad-X, see
 //! ../shared/data/PROVENANCE.md): the ACRO stretch 217-238.3 s, the only one with pilot stick
 //! inputs (1-4 Hz) that excite the roll plant, before the crash at 238.4 s; input the roll mix
 //! of the motor PWM, output IMU/GyrX (rad/s).
@@ -32,7 +32,7 @@ use sysid_frequency::FreqEstimator;
 
 const LOG171: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../tests/fixtures/logs/log171.bin"
+    "/../../../tests/fixtures/logs/ardupilot/log171.bin"
 );
 const ROLL_MIX: &str = "0.25*RCOU/Ch2 + 0.25*RCOU/Ch3 - 0.25*RCOU/Ch1 - 0.25*RCOU/Ch4";
 

@@ -1,4 +1,4 @@
-//! The templates on the real ArduCopter log171 (tests/fixtures/logs/log171.bin,
+//! The templates on the real ArduCopter log171 (tests/fixtures/logs/ardupilot/log171.bin,
 //! PROVENANCE.md): the rate template on the ACRO roll stretch 217-238.3 s, the altitude
 //! template on the demo's LOITER window. Both are closed-loop data; the tests state what the
 //! equation-error fits find and hold the fits to saying so, not to a plausible-looking number.
@@ -25,8 +25,8 @@ const FREQ_POLE: f64 = 0.7;
 const FREQ_DELAY: f64 = 0.044;
 
 fn log171() -> FlightLog {
-    let path =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/fixtures/logs/log171.bin");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../tests/fixtures/logs/ardupilot/log171.bin");
     let mut f = std::fs::File::open(&path).unwrap();
     DataflashDecoder::new().decode_log(&mut f).unwrap().log
 }

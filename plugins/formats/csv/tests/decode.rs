@@ -8,7 +8,7 @@ use sysid_format_csv::{CsvDecoder, MAX_LINE_BYTES};
 
 fn data(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../../shared/data")
+        .join("../../../tests/fixtures")
         .join(rel)
 }
 

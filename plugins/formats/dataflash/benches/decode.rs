@@ -21,7 +21,7 @@ use sysid_format_dataflash::DataflashDecoder;
 
 const LOG171: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/ardupilot/log171.bin"
+    "/../../../tests/fixtures/logs/ardupilot/log171.bin"
 );
 
 fn decode(c: &mut Criterion) {

@@ -14,12 +14,11 @@ use sysid_format_dataflash::{DataflashDecoder, DecodedLog, decoder, sniff};
 
 const LOG171: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/ardupilot/log171.bin"
+    "/../../../tests/fixtures/logs/ardupilot/log171.bin"
 );
-const COPTER462: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/ardupilot/copter462_fragment_80k.bin"
-);
+/// The GPL-3.0 ArduCopter 4.6.2 fragment: not redistributable, so read from the shared data
+/// beside the repository; the tests that need it skip (one line) where it is missing.
+const COPTER462: &str = "logs/ardupilot/copter462_fragment_80k.bin";
 
 fn run(bytes: &[u8]) -> sysid_core::Result<DecodedLog> {
     DataflashDecoder::new().decode_log(&mut &bytes[..])
@@ -120,7 +119,10 @@ fn a_header_that_never_leads_to_a_record_is_an_error() {
 
 #[test]
 fn every_truncation_of_a_real_log_head_keeps_every_complete_record() {
-    let data = std::fs::read(COPTER462).unwrap();
+    let Some(path) = sysid_test_kit::shared_only(COPTER462) else {
+        return;
+    };
+    let data = std::fs::read(path).unwrap();
     let full = ok(&data);
     let by_name: HashMap<&str, &Channel> = full
         .log

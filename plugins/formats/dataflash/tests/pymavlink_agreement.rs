@@ -15,12 +15,11 @@ use sysid_format_dataflash::{DataflashDecoder, DecodedLog};
 
 const LOG171: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/ardupilot/log171.bin"
+    "/../../../tests/fixtures/logs/ardupilot/log171.bin"
 );
-const COPTER462: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/ardupilot/copter462_fragment_80k.bin"
-);
+/// The GPL-3.0 ArduCopter 4.6.2 fragment: not redistributable, so read from the shared data
+/// beside the repository; the tests that need it skip (one line) where it is missing.
+const COPTER462: &str = "logs/ardupilot/copter462_fragment_80k.bin";
 
 /// Types whose records are metadata, not channels: only their counts are compared here.
 const NOT_CHANNELS: &[&str] = &["FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG"];
@@ -254,7 +253,10 @@ fn log171_agrees_with_pymavlink_on_counts_sums_parameters_and_texts() {
 
 #[test]
 fn copter462_fragment_agrees_with_pymavlink_and_warns_about_its_truncated_tail() {
-    let decoded = decode(COPTER462);
+    let Some(path) = sysid_test_kit::shared_only(COPTER462) else {
+        return;
+    };
+    let decoded = decode(&path.to_string_lossy());
     let r = reference(include_str!("fixtures/copter462_fragment_80k.ref.tsv"));
     let compared = agree(&decoded, &r);
     assert_eq!(compared, 531, "field sums compared");
@@ -317,7 +319,10 @@ fn copter462_fragment_agrees_with_pymavlink_and_warns_about_its_truncated_tail()
 #[test]
 fn fmtu_multipliers_are_applied_only_when_asked() {
     use sysid_format_dataflash::DataflashOptions;
-    let data = std::fs::read(COPTER462).unwrap();
+    let Some(path) = sysid_test_kit::shared_only(COPTER462) else {
+        return;
+    };
+    let data = std::fs::read(path).unwrap();
     let plain = DataflashDecoder::new()
         .decode_log(&mut data.as_slice())
         .unwrap();

@@ -16,7 +16,7 @@ use times::strictly_increasing;
 
 fn real_log(path: &str, decoder: Box<dyn sysid_core::Decoder>) -> FlightLog {
     let p = format!(
-        "{}/../../../../shared/data/logs/{path}",
+        "{}/../../../tests/fixtures/logs/{path}",
         env!("CARGO_MANIFEST_DIR")
     );
     let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{p}: {e}"));

@@ -19,15 +19,15 @@ use sysid_format_tlog::{DecodedTlog, TlogDecoder, decoder, sniff};
 const REFERENCE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/reference.tlog");
 const ULOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/px4/sample_log_small.ulg"
+    "/../../../tests/fixtures/logs/px4/sample_log_small.ulg"
 );
 const DATAFLASH: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/ardupilot/log171.bin"
+    "/../../../tests/fixtures/logs/ardupilot/log171.bin"
 );
 const MCAP: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../../shared/data/logs/mcap/rosbag2_talker.mcap"
+    "/../../../tests/fixtures/logs/mcap/rosbag2_talker.mcap"
 );
 
 fn ok(bytes: &[u8]) -> DecodedTlog {

@@ -38,7 +38,7 @@ const LOGS: [&str; 5] = [
 
 fn read(name: &str) -> Vec<u8> {
     let path = format!(
-        "{}/../../../../shared/data/logs/px4/{name}",
+        "{}/../../../tests/fixtures/logs/px4/{name}",
         env!("CARGO_MANIFEST_DIR")
     );
     std::fs::read(path).unwrap()

@@ -11,7 +11,7 @@ use sysid_format_mcap::{McapDecoder, McapOptions};
 /// Bytes of a file in `shared/data/logs/mcap`.
 pub fn real(name: &str) -> Vec<u8> {
     let p = format!(
-        "{}/../../../../shared/data/logs/mcap/{name}",
+        "{}/../../../tests/fixtures/logs/mcap/{name}",
         env!("CARGO_MANIFEST_DIR")
     );
     std::fs::read(&p).unwrap_or_else(|e| panic!("{p}: {e}"))

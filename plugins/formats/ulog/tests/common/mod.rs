@@ -12,7 +12,7 @@ pub const LOGS: [&str; 5] = [
 
 pub fn log_path(name: &str) -> String {
     format!(
-        "{}/../../../../shared/data/logs/px4/{name}",
+        "{}/../../../tests/fixtures/logs/px4/{name}",
         env!("CARGO_MANIFEST_DIR")
     )
 }
