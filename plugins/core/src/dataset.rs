@@ -592,7 +592,7 @@ impl Dataset {
                 "the chosen channels do not overlap in time; choose channels recorded together",
             ));
         }
-        let tol = 1e-6 * ts;
+        let tol = GRID_TOLERANCE * ts;
         let start = spec.window.start.unwrap_or(lo);
         let end = spec.window.end.unwrap_or(hi);
         check_window(start, end, lo, hi, tol)?;
@@ -825,12 +825,17 @@ fn find_gaps(
     Ok(gaps)
 }
 
+/// How close (as a fraction of the grid period) a sample must lie to a grid point to count as
+/// at it: resampling is exact for samples on the grid up to this rounding, so a channel logged
+/// on the grid is copied, never held or interpolated.
+pub const GRID_TOLERANCE: f64 = 1e-6;
+
 /// Appends the values of `c` at `start + k ts`, k < n, by a single forward scan from the last
 /// sample at or before `start`.
 fn resample_into(c: &Channel, start: f64, ts: f64, n: usize, mode: Interp, out: &mut Vec<f64>) {
     let t = &c.time;
     let v = &c.values;
-    let tol = 1e-6 * ts;
+    let tol = GRID_TOLERANCE * ts;
     // Where the scan from 0 would stand at k = 0 (the times increase).
     let mut j = t.partition_point(|x| *x <= start + tol).saturating_sub(1);
     for k in 0..n {

@@ -160,7 +160,7 @@ impl Channel {
     }
 }
 
-/// Median of successive differences of `t`.
+/// Median of successive differences of `t`, as its [`nominal_period`].
 pub fn median_period(t: &[f64]) -> Option<f64> {
     if t.len() < 2 {
         return None;
@@ -168,7 +168,24 @@ pub fn median_period(t: &[f64]) -> Option<f64> {
     let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     let mid = d.len() / 2;
     let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(*m)
+    Some(nominal_period(*m))
+}
+
+/// The nominal value of a measured period: `ts` rounded to 9 significant digits when that
+/// moves it by at most 1e-9 of itself, which is the rounding noise of differencing times
+/// (`0.020000000000003126` -> `0.02`); any other value is kept as measured.
+pub fn nominal_period(ts: f64) -> f64 {
+    if !(ts.is_finite() && ts > 0.0) {
+        return ts;
+    }
+    let digits = 8 - ts.log10().floor() as i32;
+    let p = 10f64.powi(digits);
+    let r = if digits >= 0 {
+        (ts * p).round() / p
+    } else {
+        (ts / 10f64.powi(-digits)).round() * 10f64.powi(-digits)
+    };
+    if (r - ts).abs() <= 1e-9 * ts { r } else { ts }
 }
 
 /// A stretch of the log spent in one flight mode.
@@ -200,6 +217,15 @@ pub struct Metadata {
     pub vehicle: Option<String>,
     /// Wall-clock start as the log records it (ISO 8601 or microseconds since the epoch).
     pub start_time: Option<String>,
+    /// The time origin: the raw time stamp, in integer nanoseconds of the log's own clock,
+    /// that channel time 0 stands for. Decoders whose clock is the Unix epoch (MCAP, tlog,
+    /// CSV epoch columns) take the log's first time stamp, so channel times stay small and
+    /// exact in f64; boot clocks (ULog, DataFlash) keep boot as 0. `None` when unknown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin_ns: Option<i64>,
+    /// [`Metadata::origin_ns`] as RFC 3339 UTC (nanoseconds), when the clock is the Unix epoch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<String>,
     /// Free-form key/value information (system name, hardware, software version, ...).
     pub info: BTreeMap<String, String>,
     /// Vehicle parameters (PX4 params, ArduPilot PARM).
@@ -341,6 +367,23 @@ pub trait Decoder: Send + Sync {
 /// Picks the decoder whose `sniff` accepts `head`, first match in registry order.
 pub fn detect<'a>(decoders: &'a [Box<dyn Decoder>], head: &[u8]) -> Option<&'a dyn Decoder> {
     decoders.iter().find(|d| d.sniff(head)).map(|d| d.as_ref())
+}
+
+#[cfg(test)]
+mod nominal_tests {
+    use super::*;
+
+    #[test]
+    fn measured_periods_snap_to_their_nominal_value_only_within_rounding_noise() {
+        assert_eq!(nominal_period(0.020000000000003126), 0.02);
+        assert_eq!(nominal_period(0.0035800000000000003), 0.00358);
+        assert_eq!(nominal_period(0.065), 0.065);
+        assert_eq!(nominal_period(1e-5 + 1e-20), 1e-5);
+        // A real jitter is kept.
+        assert_eq!(nominal_period(0.0200001), 0.0200001);
+        let third = 1.0 / 3.0;
+        assert!((nominal_period(third) - third).abs() <= 1e-9 * third);
+    }
 }
 
 #[cfg(test)]

@@ -303,8 +303,13 @@ async fn hostile_file_names_and_vehicle_names_are_escaped_on_every_page() {
     let env = Env::new(1 << 30).await;
     let (token, p) = env.token("alpha", Role::Write).await;
     let hostile_file = format!("{HOSTILE}\"onmouseover=\"alert(2).ulg");
-    env.upload(&p, "quad-1", &hostile_file, fixture("px4/sample_log_small.ulg"))
-        .await;
+    env.upload(
+        &p,
+        "quad-1",
+        &hostile_file,
+        fixture("px4/sample_log_small.ulg"),
+    )
+    .await;
     let r = env.get("/vehicles/quad-1", Some(&token)).await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.body);
     assert!(
@@ -318,7 +323,12 @@ async fn hostile_file_names_and_vehicle_names_are_escaped_on_every_page() {
 
     // A hostile vehicle name is refused by the API; the refusal quotes it, escaped.
     let r = env
-        .post_upload(&token, HOSTILE, "log.ulg", &fixture("px4/sample_log_small.ulg"))
+        .post_upload(
+            &token,
+            HOSTILE,
+            "log.ulg",
+            &fixture("px4/sample_log_small.ulg"),
+        )
         .await;
     assert_eq!(r.status, StatusCode::BAD_REQUEST, "{}", r.body);
     assert!(r.body.contains("The log was not stored"), "{}", r.body);
@@ -345,7 +355,12 @@ async fn a_fitted_model_is_on_every_page_plotted_and_hidden_from_other_fleets() 
     let env = Env::new(1 << 30).await;
     let (token, p) = env.token("alpha", Role::Write).await;
     let log_id = env
-        .upload(&p, "copter-7", "log171.bin", fixture("ardupilot/log171.bin"))
+        .upload(
+            &p,
+            "copter-7",
+            "log171.bin",
+            fixture("ardupilot/log171.bin"),
+        )
         .await;
     let model_id = env.fit_arx(&p, &log_id, "roll").await;
 

@@ -191,6 +191,19 @@ struct Table {
     /// Reused per line: parsed values and field byte ranges.
     row: Vec<f64>,
     spans: Vec<(usize, usize)>,
+    /// The time cell of the row being read as an exact decimal, when it is one.
+    time_cell: Option<Decimal>,
+    /// Every row's time cell as an exact decimal (see [`exact_relative_times`]); `None` from
+    /// the first row whose time cell is not a plain decimal.
+    time_exact: Option<Vec<Decimal>>,
+}
+
+/// A plain decimal cell `±m / 10^decimals`, exactly as written.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Decimal {
+    negative: bool,
+    m: u64,
+    decimals: u8,
 }
 
 struct TimeColumn {
@@ -212,7 +225,14 @@ impl Table {
             prev: None,
             row: Vec::with_capacity(n),
             spans: Vec::with_capacity(n),
+            time_cell: None,
+            time_exact: Some(Vec::new()),
         }
+    }
+
+    /// The index of the time column, when one is known.
+    fn time_index(&self) -> Option<usize> {
+        self.time.as_ref().map(|t| t.index)
     }
 
     fn rows(&self) -> usize {
@@ -287,6 +307,13 @@ impl Table {
                 problem = Some((i, CellProblem::Empty, field));
                 continue;
             }
+            if Some(i) == self.time_index() {
+                self.time_cell = if decimal_comma && field.contains(',') {
+                    None
+                } else {
+                    exact_decimal(field.as_bytes())
+                };
+            }
             match parse_number(field, decimal_comma) {
                 Some(v) => self.row.push(v),
                 None => problem = Some((i, CellProblem::NotNumber, field)),
@@ -356,6 +383,9 @@ impl Table {
             let Some((v, used)) = parse_cell(&bytes[pos..]) else {
                 return false;
             };
+            if Some(col) == self.time_index() {
+                self.time_cell = exact_decimal(&bytes[pos..pos + used]);
+            }
             pos += used;
             self.row.push(v);
             let after = pos;
@@ -442,6 +472,10 @@ impl Table {
             }
             self.prev = Some((t, no));
             self.row[tc.index] = t;
+            match (self.time_cell.take(), &mut self.time_exact) {
+                (Some(d), Some(all)) => all.push(d),
+                _ => self.time_exact = None,
+            }
         }
         for (i, &v) in self.row.iter().enumerate() {
             if !v.is_finite() && self.non_finite[i].is_none() {
@@ -451,6 +485,68 @@ impl Table {
         }
         Ok(())
     }
+}
+
+/// The plain decimal at the whole of `bytes` exactly (what [`short_decimal`] reads), or
+/// `None` for anything else (an exponent, more than 19 digits, trailing bytes).
+fn exact_decimal(bytes: &[u8]) -> Option<Decimal> {
+    let (negative, int_start) = match bytes.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
+    };
+    let (mut m, mut i) = append_digits(bytes, int_start, 0);
+    let mut digits = i - int_start;
+    let mut decimals = 0;
+    if bytes.get(i) == Some(&b'.') {
+        let frac_start = i + 1;
+        (m, i) = append_digits(bytes, frac_start, m);
+        decimals = i - frac_start;
+        digits += decimals;
+    }
+    if digits == 0 || digits > 19 || decimals >= POW10.len() || m > 1 << 53 || i != bytes.len() {
+        return None;
+    }
+    Some(Decimal {
+        negative,
+        m,
+        decimals: decimals as u8,
+    })
+}
+
+/// A decimal time cell in integer nanoseconds (after `scale` to seconds), when exact.
+fn decimal_ns(c: &Decimal, scale: f64) -> Option<i64> {
+    // The unit's nanoseconds per count: 1e9 (s), 1e6 (ms), 1e3 (us), 1 (ns).
+    let per = (scale * 1e9).round() as i128;
+    let p = 10i128.checked_pow(u32::from(c.decimals))?;
+    let v = i128::from(c.m).checked_mul(per)? / p;
+    i64::try_from(if c.negative { -v } else { v }).ok()
+}
+
+/// Seconds from 1970 past which a time column is read as Unix time.
+const EPOCH_2000_S: f64 = 946_684_800.0;
+
+/// Times relative to the first row, computed exactly from the decimals as written:
+/// `((v_k - v_0) / 10^D) * scale` with `v = ±m * 10^(D - decimals)` in integers and `D` the most
+/// decimals of any row, one rounding per time. Epoch seconds (1.7e9) are thus as exact as
+/// times near zero, where f64 seconds would keep only ~0.2 us. `None` when a difference does
+/// not fit the exact path (then the f64 times are used).
+fn exact_relative_times(cells: &[Decimal], scale: f64) -> Option<Vec<f64>> {
+    let d = cells.iter().map(|c| c.decimals).max()?;
+    let value = |c: &Decimal| -> Option<i128> {
+        let p = 10i128.checked_pow(u32::from(d - c.decimals))?;
+        let v = i128::from(c.m).checked_mul(p)?;
+        Some(if c.negative { -v } else { v })
+    };
+    let v0 = value(cells.first()?)?;
+    let div = POW10[usize::from(d)];
+    cells
+        .iter()
+        .map(|c| {
+            let diff = value(c)?.checked_sub(v0)?;
+            (diff.unsigned_abs() <= 1 << 53).then(|| diff as f64 / div * scale)
+        })
+        .collect()
 }
 
 /// `10^k` for the exponents [`short_decimal`] takes, each exact in `f64`.
@@ -729,11 +825,37 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
         ));
     }
 
+    let mut origin_ns: Option<i64> = None;
     let time = match time_index {
         Some(index) => {
             let name = table.names[index].clone();
             info.insert("time".to_string(), format!("column `{name}`"));
-            let t = std::mem::take(&mut table.columns[index]);
+            let mut t = std::mem::take(&mut table.columns[index]);
+            // Unix-time columns count from their first row (exactly, from the decimals).
+            if let Some(&t0) = t.first()
+                && t0.abs() >= EPOCH_2000_S
+            {
+                let scale = table.time.as_ref().map_or(1.0, |tc| tc.scale);
+                let exact = table
+                    .time_exact
+                    .as_deref()
+                    .filter(|cells| cells.len() == t.len())
+                    .and_then(|cells| exact_relative_times(cells, scale));
+                t = match exact {
+                    Some(rel) => rel,
+                    None => t.iter().map(|v| v - t0).collect(),
+                };
+                origin_ns = Some((t0 * 1e9).round() as i64);
+                if let Some(first) = table.time_exact.as_ref().and_then(|c| c.first())
+                    && let Some(ns) = decimal_ns(first, scale)
+                {
+                    origin_ns = Some(ns);
+                }
+                info.insert(
+                    "time_origin".to_string(),
+                    format!("the first row, {t0} s since 1970"),
+                );
+            }
             // The median step is only needed for these warnings; finding it is a selection
             // over a copy of every step, so it is skipped when neither can be given.
             let seconds_like = table.units[index].is_some() || !median_step_at_least(&t, 100.0);
@@ -821,9 +943,17 @@ fn decode(reader: &mut dyn Read, options: &DecodeOptions) -> Result<FlightLog> {
 
     Ok(FlightLog {
         format: "csv".to_string(),
-        metadata: Metadata {
-            info,
-            ..Metadata::default()
+        metadata: {
+            let (origin_ns, origin) = match origin_ns {
+                Some(ns) => sysid_core::time::origin_of(ns),
+                None => (None, None),
+            };
+            Metadata {
+                info,
+                origin_ns,
+                origin,
+                ..Metadata::default()
+            }
         },
         channels,
         warnings,

@@ -1148,6 +1148,9 @@ impl State {
             parameters: std::mem::take(&mut self.params),
             modes,
             messages: std::mem::take(&mut self.messages),
+            // Boot clock: channel times are TimeUS/TimeMS since boot, exact in f64.
+            origin_ns: Some(0),
+            origin: None,
         }
     }
 }

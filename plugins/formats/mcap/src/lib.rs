@@ -33,7 +33,7 @@
 //! | arrays (fixed, bounded, sequences, repeated, JSON) | `f[i]` for the indices present, at most [`ARRAY_CAP`] (64) per array; longer arrays warn once per topic |
 //! | bools | 0 / 1 |
 //! | strings, bytes | not channels |
-//! | `log_time` (ns) | channel time in s, `log_time / 1e9` (whole seconds and fraction converted apart, so epoch times keep ~0.2 µs precision); or `header.stamp` `sec + nanosec * 1e-9` with [`TimeSource::HeaderStamp`] |
+//! | `log_time` (ns) | channel time in s from the log's first stamp, `(log_time - origin) / 1e9` in integer nanoseconds (exact; the origin goes to `metadata.origin_ns` and, for epoch stamps, `metadata.origin` in RFC 3339); or `header.stamp` `sec * 1e9 + nanosec` with [`TimeSource::HeaderStamp`], the same way |
 //! | ROS 2 `rcl_interfaces/msg/Log` topics (`/rosout`) | `metadata.messages` (`[name] msg`, level `DEBUG`..`FATAL`), no channels |
 //! | header `profile`, `library` | `metadata.info["mcap.profile"]`, `["mcap.library"]` |
 //! | metadata record `name` | `metadata.info["mcap.metadata.name.key"]` |

@@ -864,6 +864,8 @@ impl Reading<'_> {
                 keys::LOG if sysid => {
                     metadata.vehicle = map.get("vehicle").cloned();
                     metadata.start_time = map.get("start_time").cloned();
+                    metadata.origin_ns = map.get("origin_ns").and_then(|s| s.parse().ok());
+                    metadata.origin = map.get("origin").cloned();
                     offset_ns = map
                         .get("time_offset_ns")
                         .and_then(|s| s.parse().ok())
@@ -927,6 +929,21 @@ impl Reading<'_> {
                 && t >= 946_684_800_000_000_000
             {
                 metadata.start_time = Some((t / 1000).to_string());
+            }
+        }
+        if !sysid {
+            // Channel times count from the log's first time stamp (integer nanoseconds, so
+            // exact): epoch stamps (1.7e18 ns) would keep only ~0.2 us in f64 seconds.
+            let first = self
+                .out
+                .bufs
+                .iter()
+                .filter_map(|b| b.ns.iter().min().copied())
+                .chain(self.out.logs.iter().map(|l| l.ns))
+                .min();
+            if let Some(first) = first {
+                offset_ns = i128::from(first);
+                (metadata.origin_ns, metadata.origin) = sysid_core::time::origin_of(first);
             }
         }
         let to_s = |ns: i64| ns_to_s(i128::from(ns).saturating_sub(offset_ns));

@@ -439,6 +439,12 @@ fn metadata_records(log: &FlightLog, offset: i128) -> Vec<McapMetadata> {
     if let Some(v) = &m.vehicle {
         head.insert("vehicle".into(), v.clone());
     }
+    if let Some(o) = m.origin_ns {
+        head.insert("origin_ns".into(), o.to_string());
+    }
+    if let Some(o) = &m.origin {
+        head.insert("origin".into(), o.clone());
+    }
     if let Some(s) = &m.start_time {
         head.insert("start_time".into(), s.clone());
     }

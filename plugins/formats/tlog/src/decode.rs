@@ -788,8 +788,16 @@ fn metadata(
     v1: u64,
     v2: u64,
 ) -> Metadata {
+    let (origin_ns, origin_text) = match origin {
+        Some(us) => {
+            sysid_core::time::origin_of(i64::try_from(us).unwrap_or(i64::MAX).saturating_mul(1000))
+        }
+        None => (None, None),
+    };
     let mut m = Metadata {
         start_time: origin.map(meta::rfc3339_us),
+        origin_ns,
+        origin: origin_text,
         ..Metadata::default()
     };
     m.info.insert(

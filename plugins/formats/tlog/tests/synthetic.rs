@@ -88,6 +88,44 @@ fn time_is_the_tlog_stamp_in_seconds_from_the_first_record() {
         d.log.metadata.start_time.as_deref(),
         Some("2024-05-01T12:00:00.000000Z")
     );
+    // The origin is kept exactly: integer nanoseconds and RFC 3339.
+    assert_eq!(
+        d.log.metadata.origin.as_deref(),
+        Some("2024-05-01T12:00:00.000000000Z")
+    );
+    assert_eq!(d.log.metadata.origin_ns, Some(1_714_564_800_000_000_000));
+}
+
+#[test]
+fn channels_count_from_the_first_stamp_so_any_epoch_gives_them_bit_for_bit() {
+    // A tlog is stamped in Unix microseconds (never near zero): 2001 and 2023 give the same.
+    let log = |t0: u64| {
+        let mut bytes = Vec::new();
+        for k in 0..500u64 {
+            let roll = (k as f32 * 0.37).sin();
+            bytes.extend(record(
+                t0 + k * 10_000,
+                true,
+                1,
+                1,
+                k as u8,
+                &attitude(k as u32 * 10, roll, 0.0, 0.0),
+            ));
+        }
+        ok(&bytes).log
+    };
+    let (near, epoch) = (log(978_307_200_000_000), log(1_700_000_000_000_000));
+    let (a, b) = (
+        near.channel("ATTITUDE/roll").unwrap(),
+        epoch.channel("ATTITUDE/roll").unwrap(),
+    );
+    assert_eq!(a.time, b.time);
+    assert_eq!(a.values, b.values);
+    assert_eq!(b.median_period(), Some(0.01));
+    assert_eq!(
+        epoch.metadata.origin.as_deref(),
+        Some("2023-11-14T22:13:20.000000000Z")
+    );
 }
 
 /// Extension fields of the messages in `common::small_log`.

@@ -497,7 +497,11 @@ impl Parser {
             start_ts,
             last_ts: start_ts,
             appended: VecDeque::new(),
-            meta: Metadata::default(),
+            // Boot clock: channel times are microseconds since boot, exact in f64.
+            meta: Metadata {
+                origin_ns: Some(0),
+                ..Metadata::default()
+            },
             info: Batched::default(),
             params: Batched::default(),
             multi: Vec::new(),
