@@ -576,9 +576,10 @@ fn a_protobuf_schema_with_an_unknown_syntax_skips_its_topic_instead_of_panicking
 }
 
 #[test]
-fn nanosecond_stamps_that_round_to_one_second_value_keep_times_strictly_increasing() {
-    // At epoch times an f64 second holds about 240 ns: these two stamps 1 ns apart become one
-    // time. Found by `cargo fuzz run mcap`.
+fn nanosecond_stamps_one_apart_at_epoch_times_stay_distinct_samples() {
+    // At epoch times an f64 second holds about 240 ns; channel times count from the first
+    // stamp in integer nanoseconds, so stamps 1 ns apart stay two samples. Found by
+    // `cargo fuzz run mcap` (it used to drop the second).
     let t0 = 1_586_406_456_863_382_600u64;
     let t = Topic {
         topic: "/x",
@@ -592,13 +593,12 @@ fn nanosecond_stamps_that_round_to_one_second_value_keep_times_strictly_increasi
     };
     let log = decode(&write(WriteOptions::new(), &[t])).unwrap();
     let c = &log.channels[0];
-    assert_eq!(c.values, vec![1.0, 3.0]);
-    assert!(c.time.windows(2).all(|w| w[0] < w[1]), "{:?}", c.time);
-    assert!(
-        log.warnings
-            .iter()
-            .any(|w| w.contains("repeated the time stamp")),
-        "{:?}",
-        log.warnings
+    assert_eq!(c.values, vec![1.0, 2.0, 3.0]);
+    assert_eq!(*c.time, [0.0, 1e-9, 1e-3]);
+    assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+    assert_eq!(log.metadata.origin_ns, Some(t0 as i64));
+    assert_eq!(
+        log.metadata.origin.as_deref(),
+        Some("2020-04-09T04:27:36.863382600Z")
     );
 }

@@ -201,7 +201,7 @@ fn protobuf_messages_decode_from_the_descriptor_set_at_run_time() {
     assert_eq!(c("/imu/cov[1]").values[2], 1.5);
     assert_eq!(c("/imu/temp").values[4], -5.0);
     assert_eq!(&c("/imu/ok").values[..3], &[1.0, 0.0, 1.0]);
-    assert_eq!(c("/imu/temp").time[0], 0.01);
+    assert_eq!(c("/imu/temp").time[0], 0.0);
 }
 
 #[test]
@@ -216,10 +216,12 @@ fn header_stamp_times_come_from_sec_and_nanosec() {
     )
     .unwrap();
     assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+    // Times count from the first header stamp (101.25 s), kept as the origin.
     assert_eq!(
         log.channel("/imu/temp").unwrap().time,
-        [101.25, 102.25, 103.25, 104.25, 105.25]
+        [0.0, 1.0, 2.0, 3.0, 4.0]
     );
+    assert_eq!(log.metadata.origin_ns, Some(101_250_000_000));
 }
 
 fn json_topic(topic: &'static str, n: u64, schema: bool) -> Topic<'static> {
@@ -276,7 +278,7 @@ fn json_messages_flatten_nested_objects_and_arrays_across_many_lz4_chunks() {
     assert_eq!(c("/pose/armed").values[..2], [1.0, 0.0]);
     assert_eq!(c("/raw/pos.y").values[29], -29.0);
     assert!(log.channel("/pose/name").is_none());
-    assert_eq!(c("/pose/pos.x").time[1], 1.02);
+    assert_eq!(c("/pose/pos.x").time[1], 0.02);
     assert_eq!(samples(&log), 200 * 9 + 30 * 9);
 }
 
@@ -355,7 +357,7 @@ fn out_of_order_and_repeated_times_are_sorted_and_dropped_with_warnings() {
         .push((repeated.0, br#"{"pos":{"x":1000}}"#.to_vec()));
     let log = decode(&write(WriteOptions::new().use_chunks(false), &[t])).unwrap();
     let x = log.channel("/pose/pos.x").unwrap();
-    assert_eq!(x.time, [1.0, 1.02, 1.04, 1.06]);
+    assert_eq!(x.time, [0.0, 0.02, 0.04, 0.06]);
     assert_eq!(x.values, [0.0, 0.5, 1.0, 1.5]);
     let w = log.warnings.join("\n");
     assert!(w.contains("out of time order"), "{w}");

@@ -15,7 +15,8 @@ use common::{decode, decode_with, real, without_summary};
 use sysid_format_mcap::{McapOptions, TimeSource};
 
 /// `1586406456763032325` ns (first `/test_topic` log_time, Python mcap) as seconds.
-const CDR_TEST_T0: f64 = 1_586_406_456.763_032_4;
+/// The first log time of `rosbag2_cdr_test_0.mcap` (ns since the epoch): channel time 0.
+const CDR_TEST_T0_NS: i64 = 1_586_406_456_763_032_325;
 
 #[test]
 // 3.1415 is the value the bag holds, not an approximation of pi.
@@ -51,10 +52,8 @@ fn cdr_test_bag_has_one_channel_per_numeric_field_with_python_mcap_counts() {
         log.channel("/test_topic/int32_value").unwrap().values,
         [123.0; 3]
     );
-    assert_eq!(
-        log.channel("/test_topic/int32_value").unwrap().time[0],
-        CDR_TEST_T0
-    );
+    assert_eq!(log.channel("/test_topic/int32_value").unwrap().time[0], 0.0);
+    assert_eq!(log.metadata.origin_ns, Some(CDR_TEST_T0_NS));
     let first = |name: &str| log.channel(name).unwrap().values[0];
     assert_eq!(first("/array_topic/bool_values[0]"), 1.0);
     assert_eq!(first("/array_topic/bool_values[1]"), 0.0);
@@ -105,10 +104,11 @@ fn talker_bag_puts_rosout_into_messages_and_strings_into_nothing() {
     let m = &log.metadata.messages[0];
     assert_eq!(m.level.as_deref(), Some("INFO"));
     assert_eq!(m.text, "[minimal_publisher] Publishing: 'Hello, world! 0'");
-    // log_time 1585866235112411371 ns.
+    // log_time 1585866235112411371 ns, counted from the log's origin.
+    let origin = log.metadata.origin_ns.unwrap();
     assert!(
-        (m.time - 1_585_866_235.112_411_4).abs() < 1e-6,
-        "{}",
+        (origin as f64 + m.time * 1e9 - 1_585_866_235_112_411_371.0).abs() < 1e3,
+        "{} + {origin} ns",
         m.time
     );
     assert_eq!(
@@ -129,7 +129,8 @@ fn header_stamp_option_times_rosout_by_its_stamp() {
     .unwrap();
     // First Log stamp: sec 0x5e8665fb = 1585866235, nanosec 0x06aefa80 = 112130688.
     let t = log.metadata.messages[0].time;
-    assert_eq!(t, 1_585_866_235.0 + 112_130_688.0 / 1e9);
+    let origin = log.metadata.origin_ns.unwrap();
+    assert_eq!(origin + (t * 1e9).round() as i64, 1_585_866_235_112_130_688);
 }
 
 #[test]
@@ -167,10 +168,8 @@ fn header_stamp_option_warns_and_falls_back_without_a_header() {
         },
     )
     .unwrap();
-    assert_eq!(
-        log.channel("/test_topic/int32_value").unwrap().time[0],
-        CDR_TEST_T0
-    );
+    assert_eq!(log.channel("/test_topic/int32_value").unwrap().time[0], 0.0);
+    assert_eq!(log.metadata.origin_ns, Some(CDR_TEST_T0_NS));
     assert!(
         log.warnings
             .iter()

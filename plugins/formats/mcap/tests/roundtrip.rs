@@ -47,6 +47,8 @@ fn synthetic() -> FlightLog {
         metadata: Metadata {
             vehicle: Some("uuid-42".into()),
             start_time: Some("1700000000000000".into()),
+            origin_ns: Some(0),
+            origin: None,
             info: BTreeMap::from([
                 ("sys_name".to_string(), "PX4".to_string()),
                 ("ver_hw".to_string(), "CUBEORANGE".to_string()),
