@@ -26,7 +26,7 @@
 //! | `no_input_information` | on the judged window `skill_sim <= 5` and `skill <= 1`; for models without a one-step predictor (continuous), `skill_sim <= 5` with a simulation fit of at least -20 %; without a simulation, `skill <= 1` | `useless` |
 //! | `simulation_poor` | the judged simulation fit is below 0 % and the input is not found uninformative | `poor` |
 //! | `window_not_airborne` | the log says landed or disarmed in the window (segment checks) | `useless` |
-//! | `closed_loop_suspected` | no reference was given, the inputs are not themselves references (see [`is_reference_channel`]), and the model shows feedback: a negative gain, a numerator that changes sign and cancels at DC (`|B(1)| < 0.25 sum |b|`), or a magnitude rising by more than 3 dB per octave at the lowest frequency the window resolves | `poor` |
+//! | `closed_loop_suspected` | no reference was given, the inputs are not themselves references (see [`is_reference_channel`]), and the model shows feedback: a negative gain, a numerator that changes sign and cancels at DC (`|B(1)| < 0.25 sum |b|`), a magnitude rising by more than 3 dB per octave at the lowest frequency the window resolves, or residuals that correlate with future inputs (Ljung's feedback test: the statistic over lags -25..-1 above 3x its 95 % chi-square limit and above that of the causal lags) | `poor` |
 //! | `unstable_model` | a pole outside the unit circle or in the right half plane | `poor` |
 //! | `fit_cost_poor` | the frequency-domain cost `J > 100` | `poor` |
 //! | `low_coherence` | mean coherence over the fit range below 0.6 | `poor` |
@@ -371,6 +371,11 @@ fn inputs_are_references(inputs: &[String]) -> bool {
 }
 
 /// The feedback signatures of a fitted model (see the module docs), as messages.
+/// How far above its 95 % chi-square limit the statistic of the residuals' correlation with
+/// future inputs must be (and above that with past inputs) to count as feedback: a margin
+/// against misfits of strongly coloured inputs.
+pub const FEEDBACK_FACTOR: f64 = 3.0;
+
 fn feedback_signatures(report: &FitReport, poles: &[Pole]) -> Vec<String> {
     let model = &report.model;
     let mut out = Vec::new();
@@ -411,6 +416,31 @@ fn feedback_signatures(report: &FitReport, poles: &[Pole]) -> Vec<String> {
                     name(i),
                     sig(sum),
                     sig(abs)
+                ));
+            }
+        }
+    }
+    // Ljung's test for feedback: in open loop the residuals do not correlate with future
+    // inputs; a controller makes the input answer the residual it sees.
+    if let Some(rt) = &report.residuals {
+        for (i, (r, bound)) in rt.crosscorr.iter().zip(&rt.crosscorr_bound_95).enumerate() {
+            let lag = rt.max_lag;
+            if r.len() != 2 * lag + 1 || lag == 0 || !(*bound > 0.0) {
+                continue;
+            }
+            let var = (bound / 1.96).powi(2);
+            let future: f64 = r[..lag].iter().map(|v| v * v).sum::<f64>() / var;
+            let past: f64 = r[lag + 1..].iter().map(|v| v * v).sum::<f64>() / var;
+            let limit = FEEDBACK_FACTOR * crate::metrics::chi2_95(lag);
+            if future > limit && future > past {
+                let peak = r[..lag].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                out.push(format!(
+                    "the residuals correlate with future values of {} (peak {:.2}, statistic \
+                     {:.0} against {:.0} for no feedback): the input answers the output noise",
+                    name(i),
+                    peak,
+                    future,
+                    limit
                 ));
             }
         }

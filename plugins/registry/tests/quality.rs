@@ -354,3 +354,80 @@ fn a_closed_loop_fit_without_its_reference_is_flagged_as_feedback() {
     );
     assert!(verdict(&r) >= Verdict::Poor);
 }
+
+/// The rate loop of the polynomial crate's closed-loop tests (firm pilot doublets and
+/// multisine), 120 s.
+fn rate_loop_log(seed: u64) -> (FlightLog, usize) {
+    let mut cl = ClosedLoop::rate_loop(seed);
+    cl.n = (120.0 / cl.ts) as usize;
+    cl.doublet = 3.0;
+    cl.multisine = 0.5;
+    let run = cl.run();
+    let log = log_of(
+        cl.ts,
+        vec![("r", run.reference), ("u", run.input), ("y", run.output)],
+    );
+    (log, cl.delay_samples() + 1)
+}
+
+#[test]
+fn time_domain_fits_of_a_closed_loop_without_the_reference_are_flagged_and_with_it_are_not() {
+    let (log, nk) = rate_loop_log(3);
+    let nk = nk.to_string();
+    for (method, params) in [
+        ("oe", vec![("nb", "1"), ("nf", "1"), ("nk", nk.as_str())]),
+        ("arx", vec![("na", "1"), ("nb", "1"), ("nk", nk.as_str())]),
+    ] {
+        let mut req = request(method, "u", "y", &params);
+        let r = fit(&log, &req, &FitContext::default()).unwrap();
+        assert!(
+            codes(&r).contains(&code::CLOSED_LOOP_SUSPECTED),
+            "{method}: {:?}",
+            r.quality
+        );
+        req.spec.reference = Some("r".into());
+        let r = fit(&log, &req, &FitContext::default()).unwrap();
+        assert!(
+            !codes(&r).contains(&code::CLOSED_LOOP_SUSPECTED),
+            "{method} with the reference: {:?}",
+            r.quality
+        );
+    }
+}
+
+#[test]
+fn an_open_loop_fit_is_not_taken_for_feedback() {
+    // The plant of the rate loop driven directly by a coloured multisine-and-doublet input,
+    // with the same turbulence: no controller, so no feedback however coloured the input.
+    let (log, nk) = rate_loop_log(3);
+    let u = log.channel("r").unwrap().values.clone();
+    let cl = ClosedLoop::rate_loop(3);
+    let f = (-cl.pole * cl.ts).exp();
+    let b = cl.gain * (1.0 - f) / cl.pole;
+    let mut rng = Rng::new(11);
+    let mut y = vec![0.0; u.len()];
+    let mut dist = 0.0;
+    for k in 1..u.len() {
+        let ud = if k >= nk { u[k - nk] } else { 0.0 };
+        y[k] = f * y[k - 1] + b * (0.1 * ud + dist);
+        dist = 0.98 * dist + 0.05 * rng.normal();
+    }
+    let log = log_of(cl.ts, vec![("u", u), ("y", y)]);
+    let nk = nk.to_string();
+    for (method, params) in [
+        ("oe", vec![("nb", "1"), ("nf", "1"), ("nk", nk.as_str())]),
+        ("arx", vec![("na", "1"), ("nb", "1"), ("nk", nk.as_str())]),
+    ] {
+        let r = fit(
+            &log,
+            &request(method, "u", "y", &params),
+            &FitContext::default(),
+        )
+        .unwrap();
+        assert!(
+            !codes(&r).contains(&code::CLOSED_LOOP_SUSPECTED),
+            "{method}: {:?}",
+            r.quality
+        );
+    }
+}
