@@ -59,6 +59,8 @@ pub enum RemoteCommand {
     Login(LoginArgs),
     /// Upload flight logs (a directory uploads every file in it).
     Upload(UploadArgs),
+    /// List stored logs, show one (metadata, warnings, mode segments) or its channels.
+    Logs(crate::cmd_logs::LogsArgs),
     /// Submit an identification job on a stored log; with --wait, wait and print the model.
     Identify(Box<IdentifyArgs>),
     /// List, show, watch or cancel jobs.
@@ -116,11 +118,28 @@ pub struct IdentifyArgs {
     plot: PlotArgs,
 }
 
+/// A `--plot` file name: plots are SVG, so any other extension is refused before any work
+/// (a `.png` would hold SVG text no viewer opens as PNG).
+pub fn svg_path(s: &str) -> std::result::Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    match p.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("svg") => Ok(p),
+        Some(e) => Err(format!(
+            "plots are written as SVG, not .{e}; name the file with .svg (e.g. {}), and \
+             convert it if you need another format",
+            p.with_extension("svg").display()
+        )),
+        None => Err(format!(
+            "plots are written as SVG; name the file with .svg (e.g. {s}.svg)"
+        )),
+    }
+}
+
 /// `--plot FILE.svg [--plot-kind KIND]` of `fit`, `identify --wait` and `models show`.
 #[derive(Args, Debug, Clone)]
 pub struct PlotArgs {
     /// Also write an SVG plot of the model to this file.
-    #[arg(long, value_name = "FILE.svg")]
+    #[arg(long, value_name = "FILE.svg", value_parser = svg_path)]
     plot: Option<PathBuf>,
     /// Which plot --plot writes.
     #[arg(
@@ -244,7 +263,7 @@ pub enum ModelsCmd {
         #[arg(long)]
         parameter: String,
         /// Also write an SVG plot of the history to this file.
-        #[arg(long, value_name = "FILE.svg")]
+        #[arg(long, value_name = "FILE.svg", value_parser = svg_path)]
         plot: Option<PathBuf>,
     },
     /// Two models' parameters side by side, with the change in standard errors.
@@ -361,6 +380,7 @@ async fn dispatch(cmd: RemoteCommand) -> Result<()> {
         RemoteCommand::Jobs(a) => jobs(a).await,
         RemoteCommand::Models(a) => models(a).await,
         RemoteCommand::Vehicles(a) => vehicles(a).await,
+        RemoteCommand::Logs(a) => crate::cmd_logs::logs(a).await,
         RemoteCommand::Fleet(a) => fleet(a).await,
     }
 }
@@ -399,14 +419,14 @@ fn no_token_hint(e: ClientError, token: &str) -> anyhow::Error {
 }
 
 /// A connected client and the token it sends (for error hints).
-struct Session {
-    client: Client,
+pub(crate) struct Session {
+    pub(crate) client: Client,
     token: String,
-    json: bool,
+    pub(crate) json: bool,
 }
 
 impl Session {
-    async fn open(conn: &Conn) -> Result<Session> {
+    pub(crate) async fn open(conn: &Conn) -> Result<Session> {
         let (server, token) = resolve(conn)?;
         let client = Client::connect(&server, &token).await?;
         Ok(Session {
@@ -417,13 +437,13 @@ impl Session {
     }
 
     /// Turns a failed call into the error to print.
-    fn fail(&self, e: ClientError) -> anyhow::Error {
+    pub(crate) fn fail(&self, e: ClientError) -> anyhow::Error {
         no_token_hint(e, &self.token)
     }
 }
 
 /// Writes to stdout; a closed pipe (`sysid ... | head`) ends the output quietly.
-fn out(text: &str) -> Result<()> {
+pub(crate) fn out(text: &str) -> Result<()> {
     let mut stdout = std::io::stdout().lock();
     match stdout
         .write_all(text.as_bytes())
@@ -436,7 +456,7 @@ fn out(text: &str) -> Result<()> {
     }
 }
 
-fn out_json(v: &Value) -> Result<()> {
+pub(crate) fn out_json(v: &Value) -> Result<()> {
     let mut text = serde_json::to_string_pretty(v).context("serialising output")?;
     text.push('\n');
     out(&text)
@@ -458,7 +478,7 @@ fn bar(len: u64, template: &str, prefix: String, visible: bool) -> ProgressBar {
     pb
 }
 
-fn page(cursor: &str) -> Option<pb::Page> {
+pub(crate) fn page(cursor: &str) -> Option<pb::Page> {
     Some(pb::Page {
         limit: PAGE,
         cursor: cursor.to_string(),
@@ -466,7 +486,10 @@ fn page(cursor: &str) -> Option<pb::Page> {
 }
 
 /// Pages through a list call until its cursor runs out or `limit` items are collected.
-async fn paged<T, F, Fut>(limit: Option<usize>, mut call: F) -> Result<Vec<T>, ClientError>
+pub(crate) async fn paged<T, F, Fut>(
+    limit: Option<usize>,
+    mut call: F,
+) -> Result<Vec<T>, ClientError>
 where
     F: FnMut(String) -> Fut,
     Fut: std::future::Future<Output = Result<(Vec<T>, String), ClientError>>,
@@ -651,8 +674,17 @@ async fn upload(a: UploadArgs) -> Result<()> {
                     line.push('\n');
                     out(&line)?;
                 } else if up.already_stored {
+                    // The vehicle of the first upload of these bytes, whatever --vehicle says.
+                    let owner = s
+                        .client
+                        .get_log(pb::GetLogRequest {
+                            log_id: up.log_id.clone(),
+                        })
+                        .await
+                        .map(|l| format!(" of vehicle {}", l.vehicle))
+                        .unwrap_or_default();
                     out(&format!(
-                        "{}: already stored as log {} ({} bytes, sha256 {})\n",
+                        "{}: already stored as log {}{owner} ({} bytes, sha256 {})\n",
                         path.display(),
                         up.log_id,
                         up.bytes,

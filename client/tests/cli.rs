@@ -683,6 +683,29 @@ fn fit_writes_the_asked_plot_and_refuses_a_plot_the_model_has_no_series_for() {
         "trajectories",
     ]);
     assert!(e.contains("trajectories") && e.contains("cia"), "{e}");
+
+    // A .png name is refused before the fit, naming the .svg to use; nothing is written.
+    let png = dir.path().join("fit.png");
+    let out = sysid(&[
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "arx",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("SVG") && e.contains("fit.svg"), "{e}");
+    assert!(!png.exists());
 }
 
 /// The flags `fit` and `identify` share (one clap struct, `sysid_client::dataset_args`).

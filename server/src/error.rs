@@ -128,9 +128,16 @@ impl ApiError {
 
     /// `NotFound` for a `what` (e.g. `log`) with `id`, naming the field that carried the id.
     pub fn not_found(field: impl Into<String>, what: &str, id: &str) -> Self {
+        // Where the ids are listed: the CLI command and the HTTP resource.
+        let listing = match what {
+            "log" | "model" | "job" | "vehicle" => {
+                format!("`sysid {what}s list` or GET /api/v1/{what}s shows the ids")
+            }
+            _ => format!("list the {what}s to see the ids"),
+        };
         ApiError {
             code: Code::NotFound,
-            message: format!("no {what} `{id}` in this fleet; list them to see the ids"),
+            message: format!("no {what} `{id}` in this fleet; {listing}"),
             field: Some(field.into()),
         }
     }

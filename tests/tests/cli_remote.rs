@@ -274,11 +274,14 @@ async fn uploading_the_same_log_twice_says_it_is_already_stored() {
         .ok(&with(
             &server.url,
             &token,
-            &["upload", &file, "--vehicle", "copter-1"],
+            &["upload", &file, "--vehicle", "copter-typo"],
         ))
         .await;
     assert!(human.contains("already stored"), "{human}");
     assert!(human.contains(first["log_id"].as_str().unwrap()), "{human}");
+    // Named under another vehicle, the message says whose log it is.
+    assert!(human.contains("of vehicle copter-1"), "{human}");
+    assert!(!human.contains("copter-typo"), "{human}");
     assert_eq!(server.count("logs").await, 1);
     server.stop().await;
 }
@@ -699,4 +702,71 @@ async fn completions_are_printed_for_bash_zsh_and_fish() {
     let out = cli.run(&["completions", "tcsh"]).await;
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("tcsh"));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn logs_list_show_and_channels_show_what_was_uploaded() {
+    let server = TestServer::start().await;
+    let token = server.token("alpha", Role::Write).await;
+    let cli = Cli::new();
+    let file = log171();
+    let up = cli
+        .json(&with(
+            &server.url,
+            &token,
+            &["upload", &file, "--vehicle", "copter-1", "--json"],
+        ))
+        .await;
+    let id = up["log_id"].as_str().unwrap().to_string();
+
+    let list = cli
+        .json(&with(&server.url, &token, &["logs", "list", "--json"]))
+        .await;
+    assert_eq!(list.as_array().unwrap().len(), 1, "{list}");
+    assert_eq!(list[0]["log_id"], id.as_str());
+    assert_eq!(list[0]["vehicle"], "copter-1");
+    assert_eq!(list[0]["format"], "dataflash");
+    let other = cli
+        .json(&with(
+            &server.url,
+            &token,
+            &["logs", "list", "--vehicle", "copter-2", "--json"],
+        ))
+        .await;
+    assert_eq!(other, serde_json::json!([]));
+    let table = cli.ok(&with(&server.url, &token, &["logs", "list"])).await;
+    assert!(
+        table.contains(&id) && table.contains("log171.bin"),
+        "{table}"
+    );
+
+    let show = cli
+        .ok(&with(&server.url, &token, &["logs", "show", &id]))
+        .await;
+    assert!(show.contains("format: dataflash"), "{show}");
+    assert!(show.contains("vehicle: copter-1"), "{show}");
+    // The flight-mode segments are listed, not hidden.
+    assert!(show.contains("mode ACRO"), "{show}");
+
+    let channels = cli
+        .json(&with(
+            &server.url,
+            &token,
+            &["logs", "channels", &id, "--json"],
+        ))
+        .await;
+    let gyr = channels
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "IMU/GyrX")
+        .unwrap();
+    assert!(gyr["samples"].as_u64().unwrap() > 1000, "{gyr}");
+
+    // An unknown id names the command that lists the ids.
+    let err = cli
+        .fails(&with(&server.url, &token, &["logs", "show", "nope"]))
+        .await;
+    assert!(err.contains("sysid logs list"), "{err}");
+    server.stop().await;
 }

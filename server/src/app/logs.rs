@@ -418,8 +418,9 @@ fn decode_reader(reader: &mut dyn Read, format: Option<&str>) -> Decoded {
                 "log",
                 Some(0),
                 format!(
-                    "the file is in no format sysid reads (tried {}); check the file or name \
-                     one with --format",
+                    "the file is in no format sysid reads (tried {}); check the file, or name \
+                     its format (`--format` in the CLI, `format` in the API and the upload \
+                     form)",
                     known()
                 ),
             )
@@ -516,7 +517,7 @@ impl App {
         let Some((start, end)) = log.span() else {
             self.release_blob(&up.sha256).await?;
             return Err(ApiError::invalid(
-                "chunk",
+                "file",
                 format!(
                     "the file decodes as {} but holds no samples; upload a log with data",
                     log.format
@@ -928,7 +929,7 @@ fn not_a_log(e: sysid_core::Error, format: Option<&str>) -> ApiError {
             let field = if format.is_some() {
                 "metadata.format"
             } else {
-                "chunk"
+                "file"
             };
             ApiError::invalid(
                 field,
@@ -1270,7 +1271,7 @@ mod tests {
         // Cut in the middle of a row's last cell: `999,9` then a row with one field.
         bytes.extend_from_slice(b"1000");
         let e = upload(&f, &f.writer, "a1", &bytes).await.unwrap_err();
-        assert_eq!(e.field.as_deref(), Some("chunk"), "{e}");
+        assert_eq!(e.field.as_deref(), Some("file"), "{e}");
         assert!(e.message.contains("csv"), "{e}");
         assert!(e.message.contains("line 1002 has 1 fields"), "{e}");
         let offset = (bytes.len() - 4).to_string();
@@ -1302,7 +1303,7 @@ mod tests {
         let e = r.unwrap_err();
         assert_eq!(
             (e.code, e.field.as_deref()),
-            (Code::InvalidArgument, Some("chunk")),
+            (Code::InvalidArgument, Some("file")),
             "{e}"
         );
         assert!(e.message.contains("no format sysid reads"), "{e}");

@@ -214,6 +214,38 @@ fn heading_of(code: Code) -> &'static str {
     }
 }
 
+/// A message of the API (plain text that quotes names in backticks) as HTML: escaped, and
+/// every `quoted` span as `<code>`, so no literal backtick reaches the page.
+pub(crate) fn message(s: &str) -> String {
+    let parts: Vec<&str> = s.split('`').collect();
+    if parts.len() % 2 == 0 {
+        // An unpaired backtick: show the text as it is.
+        return esc(s);
+    }
+    parts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            if i % 2 == 1 {
+                format!("<code>{}</code>", esc(p))
+            } else {
+                esc(p)
+            }
+        })
+        .collect()
+}
+
+/// An API error as HTML for a page: its message (see [`message`]), after the request field it
+/// names when that is one a user typed.
+pub(crate) fn error_html(e: &ApiError) -> String {
+    match e.field.as_deref() {
+        Some(f) if !f.is_empty() && f != "file" && f != "chunk" => {
+            format!("<code>{}</code>: {}", esc(f), message(&e.message))
+        }
+        _ => message(&e.message),
+    }
+}
+
 /// The page of a failed call: the error table's status, the message (which says what to do)
 /// and a way back.
 pub(crate) fn error_page(fleet: Option<&str>, e: &ApiError) -> Response {
@@ -221,7 +253,7 @@ pub(crate) fn error_page(fleet: Option<&str>, e: &ApiError) -> Response {
     let body = format!(
         "<h1>{heading}</h1><p class=\"error\" id=\"error\">{}</p>\
          <p><a href=\"/\">Back to the fleet</a></p>",
-        esc(&e.to_string())
+        error_html(e)
     );
     respond(status_of(e.code), document(heading, fleet, &body))
 }

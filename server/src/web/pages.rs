@@ -472,7 +472,7 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
     match &report {
         Ok(r) => report_sections(&mut b, r),
         Err(e) => {
-            let _ = write!(b, "<p class=\"error\">{}</p>", esc(&e.to_string()));
+            let _ = write!(b, "<p class=\"error\">{}</p>", super::html::error_html(&e));
         }
     }
 
@@ -499,7 +499,7 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
             match svg {
                 Ok(svg) => b.push_str(&svg),
                 Err(e) => {
-                    let _ = write!(b, "<p class=\"error\">{}</p>", esc(&e.to_string()));
+                    let _ = write!(b, "<p class=\"error\">{}</p>", super::html::error_html(&e));
                 }
             }
             let _ = write!(
@@ -539,7 +539,7 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
         match drawn {
             Ok(svg) => b.push_str(&svg),
             Err(e) => {
-                let _ = write!(b, "<p class=\"error\">{}</p>", esc(&e.to_string()));
+                let _ = write!(b, "<p class=\"error\">{}</p>", super::html::error_html(&e));
             }
         }
         let _ = write!(

@@ -547,6 +547,33 @@ async fn the_upload_form_stores_a_log_and_refuses_one_past_the_limit_leaving_no_
     assert!(r.body.contains("ulog"), "{}", r.body);
     let r = env.post_upload(&token, "px4-1", "flight.ulg", &data).await;
     assert!(r.body.contains("was already stored"), "{}", r.body);
+    // The same bytes under another vehicle name: the message names the vehicle the log
+    // belongs to, and its link leads to a page that exists.
+    let r = env.post_upload(&token, "typo-9", "again.ulg", &data).await;
+    assert!(r.body.contains("was already stored"), "{}", r.body);
+    assert!(
+        r.body
+            .contains("of vehicle <a href=\"/vehicles/px4-1\">px4-1</a>"),
+        "{}",
+        r.body
+    );
+    assert!(!r.body.contains("/vehicles/typo-9"), "{}", r.body);
+    assert_eq!(
+        env.get("/vehicles/px4-1", Some(&token)).await.status,
+        StatusCode::OK
+    );
+
+    // A file in no known format: the page's message quotes names as code, not backticks,
+    // and speaks of the form, not of a CLI flag or an internal field.
+    let junk: Vec<u8> = (0..4000u32).map(|i| (i * 37 % 251) as u8).collect();
+    let r = env.post_upload(&token, "px4-1", "junk.bin", &junk).await;
+    assert_eq!(r.status, StatusCode::BAD_REQUEST, "{}", r.body);
+    let error = r.body.split("id=\"error\"").nth(1).unwrap_or_default();
+    let error = error.split("</p>").next().unwrap_or_default();
+    assert!(error.contains("no format sysid reads"), "{error}");
+    assert!(error.contains("<code>format</code>"), "{error}");
+    assert!(!error.contains('`'), "{error}");
+    assert!(!error.contains("chunk"), "{error}");
 
     let mut bigger = data.clone();
     bigger.push(0);

@@ -111,7 +111,7 @@ pub(crate) async fn upload(s: Session, State(app): State<App>, multipart: Multip
             vehicle,
             Some(&format!(
                 "<p class=\"error\" id=\"error\">The log was not stored: {}</p>",
-                esc(&e.to_string())
+                super::html::error_html(e)
             )),
             max,
         )
@@ -178,14 +178,19 @@ pub(crate) async fn upload(s: Session, State(app): State<App>, multipart: Multip
             } else {
                 "is stored"
             };
+            // The vehicle the stored log belongs to: for bytes already stored, the one of the
+            // first upload, whatever this form named.
+            let vehicle = log
+                .as_ref()
+                .map_or_else(|| sub.vehicle.clone(), |l| l.vehicle.clone());
             let message = format!(
                 "<p class=\"notice\" id=\"result\"><b class=\"file\">{}</b> {headline} as log \
                  <code>{}</code> of vehicle <a href=\"/vehicles/{}\">{}</a>: {} ({}), SHA-256 \
                  <code>{}</code>.</p>",
                 esc(&file_name),
                 esc(&r.log_id),
-                esc(&seg(&sub.vehicle)),
-                esc(&sub.vehicle),
+                esc(&seg(&vehicle)),
+                esc(&vehicle),
                 esc(&size(r.bytes)),
                 what,
                 esc(&r.sha256)
