@@ -27,6 +27,7 @@
 //! HTML-escaped.
 
 mod html;
+mod model_text;
 mod pages;
 mod plots;
 mod session;

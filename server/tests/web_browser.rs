@@ -357,6 +357,41 @@ async fn a_browser_logs_in_sees_the_fleet_and_the_bode_plot_of_a_freq_model() {
         );
     }
 
+    // At a phone's width (500 px) no page scrolls sideways: wide tables scroll inside
+    // themselves, long names wrap.
+    client.set_window_size(500, 900).await.unwrap();
+    for path in [
+        "/".to_string(),
+        format!("/vehicles/{VEHICLE}"),
+        format!("/models/{arx_model}"),
+        format!("/models/{freq_model}"),
+        "/upload".to_string(),
+    ] {
+        client.goto(&format!("{base}{path}")).await.unwrap();
+        client
+            .wait()
+            .at_most(Duration::from_secs(20))
+            .for_element(Locator::Css("main"))
+            .await
+            .unwrap();
+        let widths = client
+            .execute(
+                "return [document.documentElement.scrollWidth, window.innerWidth];",
+                vec![],
+            )
+            .await
+            .unwrap();
+        let (scroll, inner) = (
+            widths[0].as_f64().unwrap_or(f64::NAN),
+            widths[1].as_f64().unwrap_or(f64::NAN),
+        );
+        eprintln!("{path}: {scroll} px in a {inner} px window");
+        assert!(
+            inner <= 520.0 && scroll <= inner + 1.0,
+            "{path}: a {inner} px wide window scrolls a {scroll} px wide page"
+        );
+    }
+
     client.close().await.unwrap();
     drop(driver);
 }

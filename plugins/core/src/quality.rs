@@ -425,7 +425,7 @@ fn feedback_signatures(report: &FitReport, poles: &[Pole]) -> Vec<String> {
     if let Some(rt) = &report.residuals {
         for (i, (r, bound)) in rt.crosscorr.iter().zip(&rt.crosscorr_bound_95).enumerate() {
             let lag = rt.max_lag;
-            if r.len() != 2 * lag + 1 || lag == 0 || !(*bound > 0.0) {
+            if r.len() != 2 * lag + 1 || lag == 0 || bound.is_nan() || *bound <= 0.0 {
                 continue;
             }
             let var = (bound / 1.96).powi(2);

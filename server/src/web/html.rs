@@ -100,16 +100,16 @@ const STYLE: &str = "\
 :root{--fg:#1d232b;--muted:#5b6675;--line:#d8dee6;--bg:#f6f8fa;--accent:#0b5cad;--bad:#b3261e}\
 *{box-sizing:border-box}\
 body{margin:0;font:15px/1.45 system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;color:var(--fg);background:#fff}\
-header{display:flex;gap:1.5em;align-items:center;padding:.6em 1.5em;background:var(--bg);border-bottom:1px solid var(--line)}\
+header{display:flex;flex-wrap:wrap;gap:.5em 1.5em;align-items:center;padding:.6em 1.5em;background:var(--bg);border-bottom:1px solid var(--line)}\
 header .brand{font-weight:700;font-size:1.15em;color:var(--fg);text-decoration:none}\
 header nav{display:flex;gap:1em;align-items:center;margin-left:auto}\
 header form{margin:0}\
-main{padding:1em 1.5em 3em;max-width:1200px}\
+main{padding:1em 1.5em 3em;max-width:1200px;overflow-wrap:anywhere}\
 a{color:var(--accent)}\
 h1{font-size:1.5em;margin:.4em 0}\
 h2{font-size:1.2em;margin:1.4em 0 .4em;border-bottom:1px solid var(--line);padding-bottom:.2em}\
 h3{font-size:1.05em;margin:1em 0 .3em}\
-table{border-collapse:collapse;margin:.4em 0 1em;font-variant-numeric:tabular-nums}\
+table{border-collapse:collapse;margin:.4em 0 1em;font-variant-numeric:tabular-nums;display:block;max-width:100%;overflow-x:auto}\
 th,td{border:1px solid var(--line);padding:.25em .6em;text-align:left;vertical-align:top}\
 th{background:var(--bg);font-weight:600}\
 td.n{text-align:right;white-space:nowrap}\
@@ -218,7 +218,7 @@ fn heading_of(code: Code) -> &'static str {
 /// every `quoted` span as `<code>`, so no literal backtick reaches the page.
 pub(crate) fn message(s: &str) -> String {
     let parts: Vec<&str> = s.split('`').collect();
-    if parts.len() % 2 == 0 {
+    if parts.len().is_multiple_of(2) {
         // An unpaired backtick: show the text as it is.
         return esc(s);
     }

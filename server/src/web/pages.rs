@@ -472,7 +472,7 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
     match &report {
         Ok(r) => report_sections(&mut b, r),
         Err(e) => {
-            let _ = write!(b, "<p class=\"error\">{}</p>", super::html::error_html(&e));
+            let _ = write!(b, "<p class=\"error\">{}</p>", super::html::error_html(e));
         }
     }
 
@@ -616,6 +616,8 @@ fn report_sections(b: &mut String, r: &FitReport) {
             b.push_str("</ul>");
         }
     }
+    b.push_str("<h2>Model</h2>");
+    b.push_str(&super::model_text::equation(r));
     let d = &r.data;
     let _ = write!(
         b,
@@ -696,7 +698,7 @@ fn report_sections(b: &mut String, r: &FitReport) {
         let _ = write!(
             b,
             "<tr><th>{}</th><td class=\"n\">{}</td>",
-            esc(k),
+            esc(&super::model_text::label(k)),
             esc(&shown)
         );
         if val.is_some() {

@@ -409,6 +409,10 @@ async fn a_fitted_model_is_on_every_page_plotted_and_hidden_from_other_fleets() 
         "log171.bin",
         "IMU/GyrX",
         &format!("/models/{model_id}/export/matlab"),
+        // The model itself, as the CLI prints it, and the verdict.
+        "<div id=\"equation\">",
+        "A(q) = 1.000 ",
+        "id=\"verdict\"",
     ] {
         assert!(r.body.contains(needle), "{needle} missing");
     }

@@ -67,7 +67,7 @@ pub fn stage1(data: &Dataset) -> Result<Stage1> {
     let n = r.len().max(1) as f64;
     let r_mean = r.iter().sum::<f64>() / n;
     let var = r.iter().map(|v| (v - r_mean).powi(2)).sum::<f64>() / n;
-    if !(var > 1e-300) || !var.is_finite() {
+    if var.is_nan() || var <= 1e-300 || !var.is_finite() {
         return Err(Error::data(format!(
             "the reference `{name}` is constant over the window: it does not excite the loop; \
              pick a window where the target moves (stick inputs, doublets) or drop --reference"

@@ -332,9 +332,9 @@ fn gradient(orders: &Orders, theta: &[f64], data: &Dataset, x: &[f64]) -> (Least
                 for (j, buf) in bufs.iter().enumerate() {
                     norms[j] += buf[nf + off..nf + len].iter().map(|v| v * v).sum::<f64>();
                 }
-                for t in 0..m {
+                for (t, slot) in target[..m].iter_mut().enumerate() {
                     let k = first + t;
-                    target[t] = data.output[k] - x[k];
+                    *slot = data.output[k] - x[k];
                 }
                 let cols: Vec<&[f64]> = bufs.iter().map(|b| &b[nf + off..nf + len]).collect();
                 ls.push_columns(&cols, &target[..m]);
