@@ -8,7 +8,7 @@ use sysid_core::{FitReport, Model};
 use sysid_export::response::{self, C64};
 
 use crate::draw::{
-    Area, FONT, LABEL_SIZE, MEASURED, OrDraw, colour, floats, legend, legend_line, log_range,
+    Area, BAND, FONT, LABEL_SIZE, MEASURED, OrDraw, colour, floats, legend, legend_line, log_range,
     log_ticks, range, tick, tick_in, titled,
 };
 use crate::fit::short;
@@ -224,7 +224,11 @@ pub(crate) fn draw(report: &FitReport, opts: &PlotOptions) -> Result<String, Plo
             false,
         )?;
         if let Some(c) = coh_area {
-            coherence_panel(&c, &coherent, (w0, w1))?;
+            let threshold = report
+                .series
+                .get("frequency_response")
+                .and_then(|v| v["coherence_threshold"].as_f64());
+            coherence_panel(&c, &coherent, (w0, w1), threshold)?;
         }
         root.present().or_draw()?;
     }
@@ -305,6 +309,7 @@ fn coherence_panel(
     area: &Area<'_>,
     lines: &[&Line],
     (w0, w1): (f64, f64),
+    threshold: Option<f64>,
 ) -> Result<(), PlotError> {
     let (major, minor) = log_ticks(w0, w1);
     let mut chart = ChartBuilder::on(area)
@@ -320,6 +325,21 @@ fn coherence_panel(
         )
         .or_draw()?;
     mesh(&mut chart, "coherence (-)", 1.05, 3)?;
+    // The fit's coherence threshold (freq's `coherence_min`), dashed: points below it were
+    // not fitted.
+    let threshold = threshold.filter(|t| t.is_finite() && *t > 0.0 && *t < 1.05);
+    if let Some(th) = threshold {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(w0, th), (w1, th)],
+                6,
+                4,
+                BAND.stroke_width(1),
+            ))
+            .or_draw()?
+            .label(format!("threshold {}", tick(th)))
+            .legend(legend_line(BAND.to_rgba(), 1));
+    }
     for l in lines {
         if let Some(c) = &l.coherence {
             chart
@@ -329,6 +349,9 @@ fn coherence_panel(
                 ))
                 .or_draw()?;
         }
+    }
+    if threshold.is_some() {
+        legend(&mut chart)?;
     }
     Ok(())
 }

@@ -206,15 +206,47 @@ pub(crate) fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTran
         .or_draw()
 }
 
-/// Fills the document white and writes the title; returns the area below it.
+/// Average advance of a sans-serif glyph as a share of the font size (a little above the
+/// 0.5-0.55 of Latin text, so mixed symbols fit too).
+const GLYPH_WIDTH: f64 = 0.6;
+
+/// How many title characters fit across `width` pixels with a margin on both sides.
+pub(crate) fn title_chars(width: u32) -> usize {
+    ((f64::from(width) - 2.0 * f64::from(TITLE_SIZE)) / (GLYPH_WIDTH * f64::from(TITLE_SIZE)))
+        .floor()
+        .max(10.0) as usize
+}
+
+/// Fills the document white and writes the title, shortened with `…` to the width of the
+/// plot (a centred title that is too long would be clipped at both ends); returns the area
+/// below it.
 pub(crate) fn titled<'a>(root: &Area<'a>, title: &str) -> Result<Area<'a>, PlotError> {
     root.fill(&WHITE).or_draw()?;
-    root.titled(title, (FONT, TITLE_SIZE)).or_draw()
+    let fitted = crate::fit::short(title, title_chars(root.dim_in_pixel().0));
+    root.titled(&fitted, (FONT, TITLE_SIZE)).or_draw()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn titles_are_shortened_to_the_width_of_the_plot() {
+        assert_eq!(title_chars(800), 63);
+        let mut svg = String::new();
+        {
+            let root = plotters::prelude::SVGBackend::with_string(&mut svg, (400, 300))
+                .into_drawing_area();
+            let long = format!("Bode: IMU/GyrX / {}", "0.25*RCOU/Ch2 + ".repeat(8));
+            titled(&root, &long).unwrap();
+        }
+        let text = svg.split("<text").nth(1).unwrap_or_default();
+        let text = text.split('>').nth(1).unwrap_or_default();
+        let text = text.split('<').next().unwrap_or_default().trim();
+        assert!(text.starts_with("Bode: IMU/GyrX"), "{text}");
+        assert!(text.ends_with('…'), "{text}");
+        assert!(text.chars().count() <= title_chars(400), "{text}");
+    }
 
     #[test]
     fn ticks_are_short_and_exact_enough() {

@@ -190,8 +190,9 @@ fn draw_window(
         .bold_line_style(BLACK.mix(0.12))
         .draw()
         .or_draw()?;
-    let mut curves: Vec<(&str, &Vec<f64>, RGBColor, u32)> =
-        vec![("measured", &measured, MEASURED, 1)];
+    // The model curves first, the measurement last, on top: a good fit must not hide the
+    // data it is judged against.
+    let mut curves: Vec<(&str, &Vec<f64>, RGBColor, u32)> = Vec::new();
     if let Some(s) = &simulated {
         curves.push((
             if same {
@@ -209,6 +210,7 @@ fn draw_window(
     {
         curves.push(("one-step predicted", p, colour(1), 1));
     }
+    curves.push(("measured", &measured, MEASURED, 1));
     for (label, y, c, width) in curves {
         let mut first = true;
         for run in runs(&t, y, max_dx) {

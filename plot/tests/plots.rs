@@ -79,6 +79,10 @@ fn fit_plot_shows_measured_simulated_and_predicted_on_both_windows() {
     );
     let fit = format!("{:.1} %", r.metrics.estimation.fit_percent);
     assert!(t.iter().any(|x| x.contains(&fit)), "{fit} not in {t:?}");
+    // The measurement is drawn after (on top of) the simulation it is judged against.
+    let measured = svg.find("stroke=\"#282828\"").unwrap();
+    let simulated = svg.find("stroke=\"#1F77B4\"").unwrap();
+    assert!(measured > simulated, "the measured curve is drawn under the model");
 }
 
 #[test]
@@ -116,6 +120,8 @@ fn bode_plot_draws_the_fitted_model_over_the_measured_response_with_coherence() 
             "coherence (-)",
             "measured",
             "fitted model (freq)",
+            // The fit's coherence threshold, drawn dashed in the coherence panel.
+            "threshold 0.6",
         ],
         // Measured (w, mag, phase, coherence) and 300-point model curves.
         600,

@@ -167,6 +167,8 @@ pub struct FittedFreq {
     /// Mean selection coherence of the first input over the fit frequencies (0 where no
     /// response could be computed).
     pub coherence_mean: f64,
+    /// The coherence threshold of the fit points (`coherence_min`).
+    pub coherence_min: f64,
     /// Poles with natural frequency and damping.
     pub poles: Vec<Pole>,
     /// Named parameters (`a1..`, `b0..` or `b0[u2]..`, `tau`) with standard errors.
@@ -673,6 +675,7 @@ impl Freq {
             costs,
             verdict,
             coherence_mean,
+            coherence_min: p.coherence_min,
             poles,
             parameters,
             responses,

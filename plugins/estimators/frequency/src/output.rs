@@ -82,6 +82,7 @@ impl FittedFreq {
                 "fit_phase_deg": finite(&s.fit_phase_deg),
                 "fit_w": finite(&self.fit_w[r]),
                 "fit_band": [self.band.lo, self.band.hi],
+                "coherence_threshold": self.coherence_min,
             });
             if !s.coherence_ru.is_empty() {
                 v["coherence_ru"] = json!(finite(&s.coherence_ru));
