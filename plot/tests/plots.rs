@@ -82,7 +82,10 @@ fn fit_plot_shows_measured_simulated_and_predicted_on_both_windows() {
     // The measurement is drawn after (on top of) the simulation it is judged against.
     let measured = svg.find("stroke=\"#282828\"").unwrap();
     let simulated = svg.find("stroke=\"#1F77B4\"").unwrap();
-    assert!(measured > simulated, "the measured curve is drawn under the model");
+    assert!(
+        measured > simulated,
+        "the measured curve is drawn under the model"
+    );
 }
 
 #[test]

@@ -511,8 +511,27 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
         b.push_str("</div>");
     }
     let mut versions: Vec<(u32, String)> = Vec::new();
-    b.push_str("<h3>Parameter history across versions</h3><div class=\"plots\">");
-    for prm in m.parameters.iter().take(MAX_HISTORIES) {
+    b.push_str("<h3>Parameter history across versions</h3>");
+    // One version has no history to draw: say so instead of a plot per parameter.
+    let single = match m.parameters.first() {
+        Some(first) => history(app, p, &m, &first.name)
+            .await
+            .map(|h| h.len() <= 1)
+            .unwrap_or(false),
+        None => true,
+    };
+    if single {
+        let _ = write!(
+            b,
+            "<p class=\"muted\" id=\"history-none\">This is the only version of {}: each \
+             parameter's history is plotted here from the second version on (the values are in \
+             the parameters table).</p>",
+            esc(&m.name)
+        );
+    }
+    b.push_str("<div class=\"plots\">");
+    let shown = if single { 0 } else { MAX_HISTORIES };
+    for prm in m.parameters.iter().take(shown) {
         let drawn = match history(app, p, &m, &prm.name).await {
             Ok(h) => {
                 if versions.is_empty() {
@@ -551,7 +570,7 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
         );
     }
     b.push_str("</div>");
-    if m.parameters.len() > MAX_HISTORIES {
+    if !single && m.parameters.len() > MAX_HISTORIES {
         let _ = write!(
             b,
             "<p class=\"muted\">The first {MAX_HISTORIES} parameters' histories are shown; \

@@ -405,7 +405,8 @@ async fn a_fitted_model_is_on_every_page_plotted_and_hidden_from_other_fleets() 
         "<figure id=\"plot-bode\"",
         "<figure id=\"plot-residuals\"",
         "magnitude (dB)",
-        "History of a1",
+        // One version: no history plots, a sentence instead.
+        "id=\"history-none\"",
         "log171.bin",
         "IMU/GyrX",
         &format!("/models/{model_id}/export/matlab"),
@@ -422,8 +423,8 @@ async fn a_fitted_model_is_on_every_page_plotted_and_hidden_from_other_fleets() 
     );
     assert_eq!(
         r.body.matches("<svg").count(),
-        3 + 5,
-        "3 plots and 5 histories"
+        3,
+        "3 plots, and no history plots for a single version"
     );
 
     let r = env
