@@ -46,7 +46,12 @@ pub(crate) fn draw(report: &FitReport, opts: &PlotOptions) -> Result<String, Plo
             metrics: report.metrics.validation.as_ref(),
         });
     }
-    let ylabel = match &opts.output_unit {
+    // The unit given, else the one the log states for the output.
+    let unit = opts
+        .output_unit
+        .clone()
+        .or_else(|| report.data.units.as_ref().and_then(|u| u.output.clone()));
+    let ylabel = match &unit {
         Some(u) => format!("{} ({u})", short(&report.data.output, LABEL_CHARS)),
         None => short(&report.data.output, LABEL_CHARS),
     };

@@ -352,3 +352,18 @@ fn broken_series_give_errors_not_panics() {
     let e = plot(&traj, PlotKind::Trajectories).unwrap_err().to_string();
     assert!(e.contains("trajectories"), "{e}");
 }
+
+#[test]
+fn the_fit_plot_labels_its_axis_with_the_unit_the_report_carries() {
+    let mut r = dryer("arx", &[]);
+    r.data.units = Some(sysid_core::Units {
+        output: Some("degC".into()),
+        inputs: vec![Some("V".into())],
+    });
+    let svg = plot(&r, PlotKind::Fit).unwrap();
+    assert!(
+        texts(&svg).iter().any(|x| x == "y (degC)"),
+        "{:?}",
+        texts(&svg)
+    );
+}

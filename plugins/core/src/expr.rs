@@ -19,6 +19,26 @@ pub struct ChannelExpr {
     pub constant: f64,
 }
 
+/// The unit of the expression `expr` in `log`: its channels' unit when every channel it
+/// names has the same stated unit (coefficients are taken as dimensionless), else `None`.
+pub fn unit_of(expr: &str, log: &crate::FlightLog) -> Option<String> {
+    let e = ChannelExpr::parse(expr, log).ok()?;
+    let mut unit: Option<&str> = None;
+    for (_, name) in &e.terms {
+        let u = log
+            .channel(name)?
+            .unit
+            .as_deref()
+            .filter(|u| !u.is_empty())?;
+        match unit {
+            None => unit = Some(u),
+            Some(prev) if prev == u => {}
+            Some(_) => return None,
+        }
+    }
+    unit.map(str::to_string)
+}
+
 #[derive(Debug, Clone, PartialEq)]
 enum Tok {
     Plus,

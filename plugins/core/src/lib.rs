@@ -40,4 +40,4 @@ pub use model::{
 };
 pub use params::{ParamKind, ParamSpec, RawParams};
 pub use quality::{Quality, Reason, Verdict};
-pub use report::FitReport;
+pub use report::{FitReport, Units};

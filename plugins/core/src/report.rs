@@ -44,6 +44,19 @@ pub struct DataSummary {
     /// Validation window, when one was given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub validation: Option<ValidationSummary>,
+    /// Units of the output and inputs where the log states them (an expression has its
+    /// channels' unit when they all share one); absent when none is known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub units: Option<Units>,
+}
+
+/// Units of a fit's signals ([`DataSummary::units`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Units {
+    /// The output's unit.
+    pub output: Option<String>,
+    /// Each input's unit, in input order.
+    pub inputs: Vec<Option<String>>,
 }
 
 /// The validation window.
@@ -464,6 +477,7 @@ impl FitReport {
                     start: v.start,
                     end: v.end(),
                 }),
+                units: None,
             },
             model: fitted.model,
             parameters: fitted.parameters,

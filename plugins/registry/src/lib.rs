@@ -385,5 +385,19 @@ pub fn fit(log: &FlightLog, req: &FitRequest, ctx: &FitContext) -> Result<FitRep
         ));
     }
     fitted.diagnostics.warnings.extend(p.notes);
-    FitReport::assemble_with_findings(fitted, &p.estimation, p.validation.as_ref(), p.findings)
+    let mut report = FitReport::assemble_with_findings(
+        fitted,
+        &p.estimation,
+        p.validation.as_ref(),
+        p.findings,
+    )?;
+    let unit = |e: &str| sysid_core::expr::unit_of(e, log);
+    let units = sysid_core::Units {
+        output: unit(&req.spec.output),
+        inputs: req.spec.inputs.iter().map(|i| unit(i)).collect(),
+    };
+    if units.output.is_some() || units.inputs.iter().any(Option::is_some) {
+        report.data.units = Some(units);
+    }
+    Ok(report)
 }

@@ -431,3 +431,50 @@ fn an_open_loop_fit_is_not_taken_for_feedback() {
         );
     }
 }
+
+#[test]
+fn the_report_carries_the_units_the_log_states() {
+    // A CSV header states units as `name [unit]`.
+    let (u, y) = {
+        let mut rng = Rng::new(4);
+        let u = rng.prbs(600, 1.0, 3);
+        let mut y = vec![0.0; 600];
+        for k in 1..600 {
+            y[k] = 0.9 * y[k - 1] + 0.5 * u[k - 1] + 0.01 * rng.normal();
+        }
+        (u, y)
+    };
+    let mut text = String::from("t [s],heater [V],temp [degC],fan [V]\n");
+    for k in 0..600 {
+        text.push_str(&format!("{},{},{},{}\n", k as f64 * 0.1, u[k], y[k], u[k]));
+    }
+    let log =
+        sysid_plugins::decode_bytes(text.as_bytes(), Some("csv"), &Default::default()).unwrap();
+    let r = fit(
+        &log,
+        &request("arx", "heater", "temp", &[]),
+        &FitContext::default(),
+    )
+    .unwrap();
+    let units = r.data.units.as_ref().unwrap();
+    assert_eq!(units.output.as_deref(), Some("degC"));
+    assert_eq!(units.inputs, [Some("V".to_string())]);
+    // A combination of channels with one unit keeps it; mixed units have none.
+    let r = fit(
+        &log,
+        &request("arx", "0.5*heater + 0.5*fan", "temp", &[]),
+        &FitContext::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        r.data.units.as_ref().unwrap().inputs,
+        [Some("V".to_string())]
+    );
+    let r = fit(
+        &log,
+        &request("arx", "heater + temp", "temp", &[]),
+        &FitContext::default(),
+    )
+    .unwrap();
+    assert_eq!(r.data.units.as_ref().unwrap().inputs, [None]);
+}
