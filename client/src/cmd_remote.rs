@@ -409,9 +409,10 @@ fn resolve(conn: &Conn) -> Result<(String, String)> {
 /// Explains a refused empty token: where a token comes from.
 fn no_token_hint(e: ClientError, token: &str) -> anyhow::Error {
     if token.is_empty() && matches!(e, ClientError::Unauthenticated { .. }) {
+        // One hint: the server's and the refused-token wording would only repeat it.
         anyhow!(
-            "{e}; no token was given: pass --token, set SYSID_TOKEN or run `sysid login --server \
-             URL --token TOKEN`"
+            "no token was given: pass --token, set SYSID_TOKEN or run `sysid login --server URL \
+             --token TOKEN` (an admin makes tokens with `sysid-server token create`)"
         )
     } else {
         anyhow::Error::new(e)

@@ -12,6 +12,7 @@
 //! | `trajectories` | parameter estimates against time | `series.trajectories` (cia) |
 //! | `residuals` | residual autocorrelation and cross-correlation with each input, with the 95 % bands | `residuals` (the report's residual tests) |
 //! | `history` | a parameter across model versions with its standard error | [`history_plot`] with the versions' values |
+//! | channel | one logged channel over time | [`channel_plot`] with its samples |
 //!
 //! What it is not: no raster output, no fonts (the SVG names `sans-serif` and the viewer draws
 //! the text; text widths are estimated for layout), no computation of fits: a report without a
@@ -22,6 +23,7 @@ mod draw;
 mod fit;
 mod history;
 mod residuals;
+mod series;
 mod trajectories;
 
 use std::fmt;
@@ -230,6 +232,18 @@ pub fn history_plot(
     unit: &str,
 ) -> Result<String, PlotError> {
     history::draw(points, parameter, unit, &PlotOptions::default())
+}
+
+/// One channel's values over time (gaps of more than five sample periods left open), with
+/// `unit` on the value axis (empty when unknown).
+pub fn channel_plot(
+    time: &[f64],
+    values: &[f64],
+    name: &str,
+    unit: &str,
+    options: &PlotOptions,
+) -> Result<String, PlotError> {
+    series::draw(time, values, name, unit, options)
 }
 
 /// [`history_plot`] with a chosen size.

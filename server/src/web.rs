@@ -10,6 +10,8 @@
 //! | GET, POST | `/logout` | forgets the cookie |
 //! | GET | `/` | the fleet: vehicles, per model name each vehicle's latest version with its key parameters and drift flag, the latest drift flags |
 //! | GET | `/vehicles/{name}` | a vehicle's configuration, logs and models |
+//! | GET | `/jobs` | the fleet's jobs, newest first: state, progress, attempts, the error of a failed one |
+//! | GET | `/logs/{log_id}` | a log's file, span, warnings and flight-mode segments, its channels; `?channel=NAME` plots one over time |
 //! | GET | `/models/{model_id}` | parameters with standard errors, metrics, diagnostics, every plot the model has and each parameter's history, the job and log it came from, downloads |
 //! | GET | `/models/{model_id}/export/{format}` | `json`, `matlab`, `python` or `csv` export as a download (ExportModel) |
 //! | GET | `/models/{model_id}/plots/{kind}.svg` | one plot (`fit`, `bode`, `trajectories`, `residuals`, `history?parameter=..`) with the session cookie |
@@ -27,6 +29,7 @@
 //! HTML-escaped.
 
 mod html;
+mod lists;
 mod model_text;
 mod pages;
 mod plots;
@@ -57,6 +60,8 @@ pub fn router(app: App) -> Router {
         .route("/login", get(session::login_form).post(session::login))
         .route("/logout", get(session::logout).post(session::logout))
         .route("/vehicles/{name}", get(pages::vehicle))
+        .route("/jobs", get(lists::jobs))
+        .route("/logs/{log_id}", get(lists::log))
         .route("/models/{model_id}", get(pages::model))
         .route("/models/{model_id}/export/{format}", get(pages::export))
         .route("/models/{model_id}/plots/{kind}", get(plots::page_plot))

@@ -604,6 +604,10 @@ async fn a_wrong_token_is_refused_and_the_error_says_it_is_the_token() {
         .await;
     assert!(err.contains("token"), "{err}");
     assert!(err.contains("sysid login"), "{err}");
+    // One hint, not three overlapping ones.
+    assert_eq!(err.matches("SYSID_TOKEN").count(), 1, "{err}");
+    assert!(!err.contains("authorization"), "{err}");
+    assert!(!err.contains("was refused"), "{err}");
 
     // A read token cannot upload: the refusal says so and nothing is stored.
     let read = server.token("alpha", Role::Read).await;

@@ -147,7 +147,7 @@ pub(crate) fn document(title: &str, fleet: Option<&str>, body: &str) -> String {
         let _ = write!(
             out,
             "<span>fleet <b id=\"fleet-name\">{}</b></span><nav><a href=\"/\">Fleet</a>\
-             <a href=\"/upload\">Upload a log</a><form method=\"post\" action=\"/logout\">\
+             <a href=\"/jobs\">Jobs</a><a href=\"/upload\">Upload a log</a><form method=\"post\" action=\"/logout\">\
              <button type=\"submit\">Log out</button></form></nav>",
             esc(fleet)
         );

@@ -362,7 +362,7 @@ async fn vehicle_body(s: &Session, app: &App, name: String) -> ApiResult<(String
                 b,
                 "<tr><td class=\"file\">{}{warn}</td><td>{}</td><td class=\"n\">{}</td>\
                  <td>{}</td><td class=\"n\">{} – {}</td><td class=\"n\">{}</td>\
-                 <td><code>{}</code></td></tr>",
+                 <td><a href=\"/logs/{}\"><code>{}</code></a></td></tr>",
                 esc(&l.file_name),
                 esc(&l.format),
                 esc(&size(l.bytes)),
@@ -370,6 +370,7 @@ async fn vehicle_body(s: &Session, app: &App, name: String) -> ApiResult<(String
                 num(l.start),
                 num(l.end),
                 l.channel_count,
+                esc(&seg(&l.log_id)),
                 esc(&l.log_id)
             );
         }

@@ -607,3 +607,114 @@ async fn the_upload_form_stores_a_log_and_refuses_one_past_the_limit_leaving_no_
     let r = env.get("/vehicles/px4-1", Some(&reader)).await;
     assert!(r.body.contains("flight.ulg"), "{}", r.body);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_jobs_page_shows_failures_with_their_error_and_the_log_page_plots_a_channel() {
+    let env = Env::new(1 << 30).await;
+    let (token, p) = env.token("alpha", Role::Write).await;
+    let log_id = env
+        .upload(
+            &p,
+            "copter-7",
+            "log171.bin",
+            fixture("ardupilot/log171.bin"),
+        )
+        .await;
+    let model_id = env.fit_arx(&p, &log_id, "roll").await;
+    // A job the worker refuses at run time: 100 output lags on a 1 s window.
+    let failing = env
+        .app
+        .submit_job(
+            &p,
+            pb::SubmitJobRequest {
+                log_id: log_id.clone(),
+                estimator: "arx".into(),
+                params: [("na".to_string(), "100".to_string())]
+                    .into_iter()
+                    .collect(),
+                inputs: vec![ROLL_MIX.into()],
+                output: "IMU/GyrX".into(),
+                window: Some(pb::Window {
+                    start: Some(200.0),
+                    end: Some(201.0),
+                }),
+                name: "too_short".into(),
+                ..Default::default()
+            },
+        )
+        .await
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let j = env
+            .app
+            .get_job(
+                &p,
+                pb::GetJobRequest {
+                    job_id: failing.job_id.clone(),
+                },
+            )
+            .await
+            .unwrap();
+        if j.state == pb::JobState::Failed as i32 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the job did not fail: {j:?}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+
+    let r = env.get("/jobs", Some(&token)).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert!(r.body.contains("<table id=\"jobs\">"), "{}", r.body);
+    assert!(r.body.contains("1 failed, 1 succeeded"), "{}", r.body);
+    assert!(
+        r.body.contains(&format!("href=\"/models/{model_id}\"")),
+        "{}",
+        r.body
+    );
+    let failed_row = r
+        .body
+        .split("<tr class=\"job failed\">")
+        .nth(1)
+        .unwrap_or_default();
+    assert!(failed_row.contains("too few"), "{failed_row}");
+    // Every page links to it.
+    assert!(r.body.contains("<a href=\"/jobs\">Jobs</a>"));
+
+    let r = env.get(&format!("/logs/{log_id}"), Some(&token)).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    for needle in [
+        "<table id=\"modes\">",
+        "<td>ACRO</td>",
+        "<table id=\"channels\">",
+        "?channel=IMU%2FGyrX",
+        "<h2>Warnings",
+    ] {
+        assert!(r.body.contains(needle), "{needle} missing");
+    }
+    let r = env
+        .get(&format!("/logs/{log_id}?channel=IMU%2FGyrX"), Some(&token))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert!(
+        r.body.contains("<figure id=\"plot-channel\"><svg"),
+        "{}",
+        r.body
+    );
+    assert!(r.body.contains("IMU/GyrX over time"), "{}", r.body);
+    let r = env
+        .get(&format!("/logs/{log_id}?channel=NOPE"), Some(&token))
+        .await;
+    assert!(r.body.contains("NOPE"), "{}", r.body);
+    // Another fleet sees neither.
+    let (other, _) = env.token("beta", Role::Read).await;
+    let r = env.get(&format!("/logs/{log_id}"), Some(&other)).await;
+    assert_eq!(r.status, StatusCode::NOT_FOUND);
+    // The vehicle page links its logs here.
+    let r = env.get("/vehicles/copter-7", Some(&token)).await;
+    assert!(
+        r.body.contains(&format!("href=\"/logs/{log_id}\"")),
+        "{}",
+        r.body
+    );
+}
