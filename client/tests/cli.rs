@@ -789,3 +789,25 @@ fn fit_and_identify_list_the_same_shared_flags_and_refuse_a_capitalised_detrend(
         assert!(stderr.contains("none, mean, linear"), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn usage_lines_do_not_demand_the_server_and_token_that_come_from_the_environment() {
+    for args in [
+        vec!["identify"],
+        vec!["models", "show"],
+        vec!["logs", "show"],
+    ] {
+        let out = sysid(&args);
+        assert!(!out.status.success());
+        let e = String::from_utf8_lossy(&out.stderr);
+        let usage = e
+            .lines()
+            .find(|l| l.starts_with("Usage:"))
+            .unwrap_or_default();
+        assert!(!usage.is_empty(), "{e}");
+        assert!(
+            !usage.contains("--server") && !usage.contains("--token"),
+            "{usage}"
+        );
+    }
+}

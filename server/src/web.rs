@@ -10,6 +10,7 @@
 //! | GET, POST | `/logout` | forgets the cookie |
 //! | GET | `/` | the fleet: vehicles, per model name each vehicle's latest version with its key parameters and drift flag, the latest drift flags |
 //! | GET | `/vehicles/{name}` | a vehicle's configuration, logs and models |
+//! | GET, POST | `/identify` | the identify form (write tokens): a job on a stored log, as `sysid identify`; a refused form returns with the reason; `?log=ID` fills the log |
 //! | GET | `/jobs` | the fleet's jobs, newest first: state, progress, attempts, the error of a failed one |
 //! | GET | `/logs/{log_id}` | a log's file, span, warnings and flight-mode segments, its channels; `?channel=NAME` plots one over time |
 //! | GET | `/models/{model_id}` | parameters with standard errors, metrics, diagnostics, every plot the model has and each parameter's history, the job and log it came from, downloads |
@@ -29,6 +30,7 @@
 //! HTML-escaped.
 
 mod html;
+mod identify;
 mod lists;
 mod model_text;
 mod pages;
@@ -61,6 +63,10 @@ pub fn router(app: App) -> Router {
         .route("/logout", get(session::logout).post(session::logout))
         .route("/vehicles/{name}", get(pages::vehicle))
         .route("/jobs", get(lists::jobs))
+        .route(
+            "/identify",
+            get(identify::identify_form).post(identify::identify),
+        )
         .route("/logs/{log_id}", get(lists::log))
         .route("/models/{model_id}", get(pages::model))
         .route("/models/{model_id}/export/{format}", get(pages::export))

@@ -127,7 +127,7 @@ figcaption{color:var(--muted);font-size:.9em}\
 .plots figure{flex:0 1 auto}\
 form.box{display:grid;gap:.6em;max-width:34em;padding:1em;border:1px solid var(--line);border-radius:4px;background:var(--bg)}\
 label{font-weight:600}\
-input[type=text],input[type=password],select{font:inherit;padding:.3em .4em;width:100%}\
+input[type=text],input[type=password],select,textarea{font:inherit;padding:.3em .4em;width:100%}\
 button{font:inherit;padding:.25em .9em;cursor:pointer}\
 code{font-size:.92em}";
 

@@ -175,6 +175,14 @@ async fn log_body(
         esc(&l.log_id),
         esc(&l.sha256)
     );
+    if s.p.require(crate::auth::Role::Write).is_ok() {
+        let _ = write!(
+            b,
+            "<p><a id=\"identify-link\" href=\"/identify?log={}\">Identify a model from this \
+             log</a></p>",
+            esc(&seg(&l.log_id))
+        );
+    }
     let _ = write!(b, "<h2>Warnings ({})</h2>", l.warnings.len());
     if l.warnings.is_empty() {
         b.push_str("<p class=\"muted\">The decoder raised none.</p>");

@@ -197,6 +197,24 @@ impl Env {
     }
 }
 
+impl Env {
+    /// Posts an urlencoded form with the session cookie.
+    async fn post_fields(&self, path: &str, token: &str, fields: &[(&str, &str)]) -> Resp {
+        let body: Vec<String> = fields
+            .iter()
+            .map(|(k, v)| format!("{}={}", super::html::seg(k), super::html::seg(v)))
+            .collect();
+        self.send(
+            Request::post(path)
+                .header("content-type", "application/x-www-form-urlencoded")
+                .header("cookie", format!("sysid_token={token}"))
+                .body(Body::from(body.join("&")))
+                .unwrap(),
+        )
+        .await
+    }
+}
+
 struct Resp {
     status: StatusCode,
     headers: axum::http::HeaderMap,
@@ -717,4 +735,67 @@ async fn the_jobs_page_shows_failures_with_their_error_and_the_log_page_plots_a_
         "{}",
         r.body
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn writers_identify_from_the_page_and_a_refused_form_keeps_its_values() {
+    let env = Env::new(1 << 30).await;
+    let (token, p) = env.token("alpha", Role::Write).await;
+    let log_id = env
+        .upload(
+            &p,
+            "copter-7",
+            "log171.bin",
+            fixture("ardupilot/log171.bin"),
+        )
+        .await;
+    // The log page links the form, which knows the log.
+    let r = env.get(&format!("/logs/{log_id}"), Some(&token)).await;
+    assert!(r.body.contains("id=\"identify-link\""), "{}", r.body);
+    let r = env
+        .get(&format!("/identify?log={log_id}"), Some(&token))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert!(
+        r.body.contains(&format!("value=\"{log_id}\"")),
+        "{}",
+        r.body
+    );
+    assert!(r.body.contains("<option value=\"oe\""), "{}", r.body);
+
+    let fields = |output: &'static str| {
+        vec![
+            ("log", log_id.clone()),
+            ("name", "roll_page".to_string()),
+            ("estimator", "arx".to_string()),
+            ("inputs", ROLL_MIX.to_string()),
+            ("output", output.to_string()),
+            ("start", "217".to_string()),
+            ("end", "233".to_string()),
+            ("params", "na=2\nnb=2\nnk=1".to_string()),
+        ]
+    };
+    let bad = fields("IMU/NoSuchChannel");
+    let bad: Vec<(&str, &str)> = bad.iter().map(|(k, v)| (*k, v.as_str())).collect();
+    let r = env.post_fields("/identify", &token, &bad).await;
+    assert_eq!(r.status, StatusCode::BAD_REQUEST, "{}", r.body);
+    assert!(r.body.contains("The job was not submitted"), "{}", r.body);
+    assert!(r.body.contains("NoSuchChannel"), "{}", r.body);
+    // The values typed are still there.
+    assert!(r.body.contains("value=\"roll_page\""), "{}", r.body);
+
+    let good = fields("IMU/GyrX");
+    let good: Vec<(&str, &str)> = good.iter().map(|(k, v)| (*k, v.as_str())).collect();
+    let r = env.post_fields("/identify", &token, &good).await;
+    assert_eq!(r.status, StatusCode::SEE_OTHER, "{}", r.body);
+    assert_eq!(r.header("location"), "/jobs");
+    let r = env.get("/jobs", Some(&token)).await;
+    assert!(r.body.contains("copter-7/roll_page"), "{}", r.body);
+
+    // A read token gets no form.
+    let (read, _) = env.token("alpha", Role::Read).await;
+    let r = env.get("/identify", Some(&read)).await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN, "{}", r.body);
+    let r = env.post_fields("/identify", &read, &good).await;
+    assert_eq!(r.status, StatusCode::FORBIDDEN, "{}", r.body);
 }
