@@ -573,12 +573,21 @@ pub fn summary_table(s: &pb::FleetSummaryResponse) -> String {
     }
     let mut headers = vec!["vehicle", "version"];
     headers.extend(names.iter().map(String::as_str));
-    headers.push("drift");
+    headers.extend(["sim fit %", "verdict", "drift"]);
     let rows: Vec<Vec<String>> = s
         .vehicles
         .iter()
         .map(|v| {
             let mut row = vec![v.vehicle.clone(), v.version.to_string()];
+            let judged = (
+                v.fit_percent_sim
+                    .map_or_else(|| "-".into(), |f| format!("{f:.1}")),
+                if v.verdict.is_empty() {
+                    "-".to_string()
+                } else {
+                    v.verdict.clone()
+                },
+            );
             for n in &names {
                 row.push(
                     v.parameters
@@ -588,6 +597,8 @@ pub fn summary_table(s: &pb::FleetSummaryResponse) -> String {
                         .unwrap_or_else(|| "-".into()),
                 );
             }
+            row.push(judged.0);
+            row.push(judged.1);
             row.push(if v.drift { "DRIFT" } else { "" }.into());
             row
         })

@@ -162,6 +162,24 @@ struct LatestRow {
     vehicle: String,
     version: i64,
     drift: bool,
+    report_json: String,
+}
+
+/// The verdict and the simulation fit of the window it was judged on (validation when the
+/// fit had one), read from a stored report: `("", None)` for reports before verdicts.
+fn judged(report_json: &str) -> (String, Option<f64>) {
+    let v: serde_json::Value = serde_json::from_str(report_json).unwrap_or_default();
+    let verdict = v["quality"]["verdict"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    let m = &v["metrics"];
+    let window = if m["validation"].is_object() {
+        &m["validation"]
+    } else {
+        &m["estimation"]
+    };
+    (verdict, window["fit_percent_sim"].as_f64())
 }
 
 /// A `drift` row with its model's vehicle, name and version.
@@ -290,7 +308,7 @@ impl App {
         check_key("name", "model name (such as `roll`)", &req.name)?;
         let db = &self.inner.db;
         let latest: Vec<LatestRow> = sqlx::query_as(
-            "SELECT m.id, v.name AS vehicle, m.version, \
+            "SELECT m.id, v.name AS vehicle, m.version, m.report_json, \
              EXISTS (SELECT 1 FROM drift d WHERE d.model_id = m.id) AS drift \
              FROM models m JOIN vehicles v ON v.id = m.vehicle_id \
              WHERE m.fleet_id = ? AND m.name = ? AND m.version = \
@@ -336,12 +354,17 @@ impl App {
         let mut params = parameters_of(db, &ids).await?;
         let vehicles: Vec<pb::VehicleLatest> = latest
             .into_iter()
-            .map(|r| pb::VehicleLatest {
-                parameters: params.remove(&r.id).unwrap_or_default(),
-                vehicle: r.vehicle,
-                model_id: r.id,
-                version: to_u32(r.version),
-                drift: r.drift,
+            .map(|r| {
+                let (verdict, fit_percent_sim) = judged(&r.report_json);
+                pb::VehicleLatest {
+                    parameters: params.remove(&r.id).unwrap_or_default(),
+                    vehicle: r.vehicle,
+                    model_id: r.id,
+                    version: to_u32(r.version),
+                    drift: r.drift,
+                    verdict,
+                    fit_percent_sim,
+                }
             })
             .collect();
         // Parameters in the order they first appear, vehicles by name.

@@ -245,6 +245,7 @@ fn fleet_model_section(b: &mut String, s: &pb::FleetSummaryResponse) {
     for prm in &params {
         let _ = write!(b, "<th>{}</th>", esc(&prm.name));
     }
+    b.push_str("<th>Sim. fit %</th><th>Verdict</th>");
     b.push_str("<th>Drift</th></tr>");
     for v in &s.vehicles {
         let _ = write!(
@@ -252,6 +253,12 @@ fn fleet_model_section(b: &mut String, s: &pb::FleetSummaryResponse) {
             "<tr><td>{}</td><td>{}</td>",
             vehicle_link(&v.vehicle),
             model_link(&v.model_id, &format!("{} v{}", s.name, v.version))
+        );
+        let verdict = Some(v.verdict.as_str()).filter(|x| !x.is_empty());
+        let extra_cells = format!(
+            "<td class=\"n\">{}</td><td>{}</td>",
+            v.fit_percent_sim.map_or_else(String::new, num),
+            verdict_badge(verdict)
         );
         for prm in &params {
             let cell = v
@@ -271,6 +278,7 @@ fn fleet_model_section(b: &mut String, s: &pb::FleetSummaryResponse) {
                 let _ = write!(b, "<td class=\"n\">{}</td>", esc(&cell));
             }
         }
+        b.push_str(&extra_cells);
         if v.drift {
             b.push_str("<td><span class=\"flag\">drift</span></td></tr>");
         } else {
@@ -287,7 +295,7 @@ fn fleet_model_section(b: &mut String, s: &pb::FleetSummaryResponse) {
                 prm.count
             );
         }
-        b.push_str("<td></td></tr>");
+        b.push_str("<td></td><td></td><td></td></tr>");
     }
     b.push_str("</table>");
 }

@@ -392,6 +392,9 @@ async fn a_fitted_model_is_on_every_page_plotted_and_hidden_from_other_fleets() 
         "{}",
         r.body
     );
+    // Beside each latest version: its simulation fit and its verdict.
+    assert!(r.body.contains("<th>Verdict</th>"), "{}", r.body);
+    assert!(r.body.contains("<span class=\"verdict "), "{}", r.body);
     assert!(
         r.body
             .contains(&format!("href=\"/models/{model_id}\">roll v1</a>"))
