@@ -153,6 +153,23 @@ pub fn fit_table(r: &FitReport) -> String {
         }
     }
     match &r.model {
+        Model::Polynomial(p) if p.a.len() > 1 && p.a == p.c => {
+            // Output error, stored as A = C = F.
+            let _ = writeln!(
+                s,
+                "model: output error y = B(q)/F(q) u + e, nk = {:?}",
+                p.nk
+            );
+            let _ = writeln!(s, "  F = {}", vec_str(&p.a));
+            for (i, b) in p.b.iter().enumerate() {
+                let _ = writeln!(
+                    s,
+                    "  B[{}] = {}",
+                    d.inputs.get(i).map(String::as_str).unwrap_or("?"),
+                    vec_str(b)
+                );
+            }
+        }
         Model::Polynomial(p) => {
             let _ = writeln!(
                 s,

@@ -811,3 +811,71 @@ fn usage_lines_do_not_demand_the_server_and_token_that_come_from_the_environment
         );
     }
 }
+
+#[test]
+fn an_output_error_fit_prints_its_f_and_b_and_is_judged_on_validation() {
+    let d = dryer();
+    let out = sysid(&[
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "oe",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--param",
+        "nb=2",
+        "--param",
+        "nf=2",
+        "--param",
+        "nk=3",
+        "--validate-start",
+        "50",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("model: output error y = B(q)/F(q) u + e"),
+        "{text}"
+    );
+    assert!(text.contains("  F = [1.000000, -1.2"), "{text}");
+    assert!(text.contains("verdict: GOOD (validation"), "{text}");
+    let r = ok_json(&[
+        "fit",
+        &d,
+        "--columns",
+        "u,y",
+        "--ts",
+        "0.08",
+        "--method",
+        "oe",
+        "--input",
+        "u",
+        "--output",
+        "y",
+        "--param",
+        "nb=2",
+        "--param",
+        "nf=2",
+        "--param",
+        "nk=3",
+        "--json",
+    ]);
+    let names: Vec<&str> = r["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["b3", "b4", "f1", "f2"]);
+    assert_eq!(r["estimator"], "oe");
+}
