@@ -32,6 +32,7 @@
 mod html;
 mod identify;
 mod lists;
+mod model_page;
 mod model_text;
 mod pages;
 mod plots;
@@ -68,8 +69,11 @@ pub fn router(app: App) -> Router {
             get(identify::identify_form).post(identify::identify),
         )
         .route("/logs/{log_id}", get(lists::log))
-        .route("/models/{model_id}", get(pages::model))
-        .route("/models/{model_id}/export/{format}", get(pages::export))
+        .route("/models/{model_id}", get(model_page::model))
+        .route(
+            "/models/{model_id}/export/{format}",
+            get(model_page::export),
+        )
         .route("/models/{model_id}/plots/{kind}", get(plots::page_plot))
         .route(
             "/api/v1/models/{model_id}/plots/{kind}",
