@@ -6,7 +6,9 @@
 //! identify, jobs, models, vehicles, fleet; [`cmd_logs`]: logs), their `--json` shapes and tables ([`tables`]) and
 //! the `sysid login` file ([`config_file`]). This crate never depends on `sysid-server`.
 
+pub mod cmd_fleet;
 pub mod cmd_logs;
+pub mod cmd_models;
 pub mod cmd_remote;
 pub mod config_file;
 pub mod dataset_args;
