@@ -1,5 +1,5 @@
 //! The real roll of log171 (tests/fixtures/logs/ardupilot/log171.bin, ArduCopter 3.3 quad-X, see
-//! ../shared/data/PROVENANCE.md): the ACRO stretch 217-238.3 s, the only one with pilot stick
+//! tests/fixtures/README.md): the ACRO stretch 217-238.3 s, the only one with pilot stick
 //! inputs (1-4 Hz) that excite the roll plant, before the crash at 238.4 s; input the roll mix
 //! of the motor PWM, output IMU/GyrX (rad/s).
 //!

@@ -1,4 +1,4 @@
-//! Decoding real files from `shared/data` and hand-made tables, good and bad.
+//! Decoding real files bundled in `tests/fixtures` and hand-made tables, good and bad.
 #![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;

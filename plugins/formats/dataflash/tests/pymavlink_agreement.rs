@@ -4,7 +4,8 @@
 //! Reference numbers: `tests/fixtures/*.ref.tsv`, produced by
 //! `/root/.cache/sysid-oracles/bin/python tests/fixtures/pymavlink_reference.py LOG.bin`
 //! (pymavlink 2.4.50; the command is also the first line of each fixture).
-//! The logs are read from `shared/data` beside the repository; the GPL fragment is not copied.
+//! log171 is bundled in `tests/fixtures`; the GPL fragment is not, and is read from the shared
+//! data beside the repository (`sysid-test-kit`), its tests skipping where it is missing.
 
 #![allow(clippy::unwrap_used)]
 

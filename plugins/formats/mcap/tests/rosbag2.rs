@@ -1,4 +1,4 @@
-//! The three real ROS 2 bags in `shared/data/logs/mcap` (rosbag2 test resources, CDR messages
+//! The three real ROS 2 bags in `tests/fixtures/logs/mcap` (rosbag2 test resources, CDR messages
 //! with ros2msg schemas).
 //!
 //! Topics, schema names and message counts below are what the Python `mcap` 1.6.0 reader

@@ -1,4 +1,4 @@
-//! The decoder agrees with pyulog 1.3.0 on the five PX4 logs in `shared/data/logs/px4`.
+//! The decoder agrees with pyulog 1.3.0 on the five PX4 logs bundled in `tests/fixtures/logs/px4`.
 //!
 //! The expected numbers are in `pyulog_reference.tsv`, written once by
 //! `/root/.cache/sysid-oracles/bin/python tests/gen_pyulog_reference.py > tests/pyulog_reference.tsv`

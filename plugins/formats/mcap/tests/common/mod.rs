@@ -8,7 +8,7 @@ use mcap::records::MessageHeader;
 use sysid_core::FlightLog;
 use sysid_format_mcap::{McapDecoder, McapOptions};
 
-/// Bytes of a file in `shared/data/logs/mcap`.
+/// Bytes of a bundled file in `tests/fixtures/logs/mcap`.
 pub fn real(name: &str) -> Vec<u8> {
     let p = format!(
         "{}/../../../tests/fixtures/logs/mcap/{name}",
