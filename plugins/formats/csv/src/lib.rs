@@ -490,28 +490,9 @@ impl Table {
 /// The plain decimal at the whole of `bytes` exactly (what [`short_decimal`] reads), or
 /// `None` for anything else (an exponent, more than 19 digits, trailing bytes).
 fn exact_decimal(bytes: &[u8]) -> Option<Decimal> {
-    let (negative, int_start) = match bytes.first() {
-        Some(b'-') => (true, 1),
-        Some(b'+') => (false, 1),
-        _ => (false, 0),
-    };
-    let (mut m, mut i) = append_digits(bytes, int_start, 0);
-    let mut digits = i - int_start;
-    let mut decimals = 0;
-    if bytes.get(i) == Some(&b'.') {
-        let frac_start = i + 1;
-        (m, i) = append_digits(bytes, frac_start, m);
-        decimals = i - frac_start;
-        digits += decimals;
-    }
-    if digits == 0 || digits > 19 || decimals >= POW10.len() || m > 1 << 53 || i != bytes.len() {
-        return None;
-    }
-    Some(Decimal {
-        negative,
-        m,
-        decimals: decimals as u8,
-    })
+    decimal_prefix(bytes)
+        .filter(|(_, used)| *used == bytes.len())
+        .map(|(d, _)| d)
 }
 
 /// A decimal time cell in integer nanoseconds (after `scale` to seconds), when exact.
@@ -569,6 +550,16 @@ fn parse_cell(bytes: &[u8]) -> Option<(f64, usize)> {
 /// hands the cell to `fast_float2`: no digit, an exponent, more digits, or a larger `m`.
 #[inline]
 fn short_decimal(bytes: &[u8]) -> Option<(f64, usize)> {
+    let (d, used) = decimal_prefix(bytes)?;
+    let v = d.m as f64 / POW10[usize::from(d.decimals)];
+    Some((if d.negative { -v } else { v }, used))
+}
+
+/// The plain decimal at the start of `bytes` exactly as written, and the bytes it used;
+/// `None` for no digit, an exponent, more than 19 digits or a mantissa above 2^53 (what
+/// [`short_decimal`] leaves to `fast_float2`).
+#[inline(always)]
+fn decimal_prefix(bytes: &[u8]) -> Option<(Decimal, usize)> {
     let (negative, int_start) = match bytes.first() {
         Some(b'-') => (true, 1),
         Some(b'+') => (false, 1),
@@ -591,8 +582,14 @@ fn short_decimal(bytes: &[u8]) -> Option<(f64, usize)> {
     {
         return None;
     }
-    let v = m as f64 / POW10[decimals];
-    Some((if negative { -v } else { v }, i))
+    Some((
+        Decimal {
+            negative,
+            m,
+            decimals: decimals as u8,
+        },
+        i,
+    ))
 }
 
 /// The ASCII digits of `bytes` from `i` on appended to `m` (`m * 10 + d` each), and the index
