@@ -126,11 +126,13 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
     let mut versions: Vec<(u32, String)> = Vec::new();
     b.push_str("<h3>Parameter history across versions</h3>");
     // One version has no history to draw: say so instead of a plot per parameter.
-    let single = match m.parameters.first() {
-        Some(first) => history(app, p, &m, &first.name)
-            .await
-            .map(|h| h.len() <= 1)
-            .unwrap_or(false),
+    // The first parameter's history decides, and is drawn below without a second query.
+    let mut first_history = match m.parameters.first() {
+        Some(first) => Some(history(app, p, &m, &first.name).await),
+        None => None,
+    };
+    let single = match &first_history {
+        Some(h) => h.as_ref().is_ok_and(|h| h.len() <= 1),
         None => true,
     };
     if single {
@@ -144,8 +146,12 @@ async fn model_body(s: &Session, app: &App, model_id: String) -> ApiResult<(Stri
     }
     b.push_str("<div class=\"plots\">");
     let shown = if single { 0 } else { MAX_HISTORIES };
-    for prm in m.parameters.iter().take(shown) {
-        let drawn = match history(app, p, &m, &prm.name).await {
+    for (i, prm) in m.parameters.iter().take(shown).enumerate() {
+        let fetched = match first_history.take().filter(|_| i == 0) {
+            Some(h) => h,
+            None => history(app, p, &m, &prm.name).await,
+        };
+        let drawn = match fetched {
             Ok(h) => {
                 if versions.is_empty() {
                     versions = h
