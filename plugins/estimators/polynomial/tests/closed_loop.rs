@@ -89,7 +89,7 @@ fn best_oe(data: &Dataset) -> FittedModel {
 
 // Observed on 240 s, seeds 1-3: oe gain 39.97-40.38, pole 4.00-4.37, delay 30 ms in all
 // three; arx (IV) gain 39.1-40.7, pole 4.01-4.46, delay 30 ms in two and 35 ms in one (seed 1).
-// On 120 s with a softer pilot (2 rad/s doublets) poles scatter by up to 25 %.
+// On 120 s with a softer pilot (2 rad/s doublets) poles scatter by up to 20 % (oe) and 27 % (arx).
 
 #[test]
 fn with_the_reference_oe_recovers_the_plant_gain_pole_and_delay() {
